@@ -1,0 +1,78 @@
+"""Helpers shared by the subcommands: progress lines, JSON output, common argument parsers."""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from contextlib import contextmanager
+
+import numpy as np
+
+from vscl_rig.errors import InputError
+
+
+def progress(message: str, quiet: bool = False) -> None:
+    """Print a progress line to stderr (stdout is kept for the table or the JSON object)."""
+    if not quiet:
+        print(f"[vscl-rig] {message}", file=sys.stderr, flush=True)
+
+
+@contextmanager
+def step(message: str, quiet: bool = False):
+    """Report a slow step and its duration on stderr."""
+    t0 = time.perf_counter()
+    progress(f"{message} ...", quiet)
+    yield
+    progress(f"{message}: done in {time.perf_counter() - t0:.2f} s", quiet)
+
+
+def _to_jsonable(obj):
+    if isinstance(obj, dict):
+        return {str(k): _to_jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_to_jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return _to_jsonable(obj.tolist())
+    if isinstance(obj, (np.floating, float)):
+        value = float(obj)
+        return value if np.isfinite(value) else None
+    if isinstance(obj, (np.integer,)):
+        return int(obj)
+    if isinstance(obj, (np.bool_,)):
+        return bool(obj)
+    return obj
+
+
+def print_json(obj) -> None:
+    """Print one JSON object on stdout (NaN/Inf become null: JSON has no such numbers)."""
+    print(json.dumps(_to_jsonable(obj), indent=1))
+
+
+def parse_mesh(text: str) -> tuple[int, int]:
+    """Parse 'NXxNY' (e.g. '12x24') into two positive integers."""
+    try:
+        nx_str, ny_str = text.lower().split("x")
+        nx, ny = int(nx_str), int(ny_str)
+    except ValueError:
+        raise InputError(f"--mesh/--boxes: expected NXxNY like 12x24, got {text!r}") from None
+    if nx < 1 or ny < 1:
+        raise InputError(f"--mesh/--boxes: counts must be >= 1, got {text!r}")
+    return nx, ny
+
+
+def parse_range(text: str, name: str) -> np.ndarray:
+    """Parse 'start:stop:step' (inclusive stop) or a comma list into a float array."""
+    try:
+        if ":" in text:
+            start, stop, inc = (float(x) for x in text.split(":"))
+            if inc <= 0:
+                raise InputError(f"{name}: step must be > 0, got {text!r}")
+            values = np.arange(start, stop + 0.5 * inc, inc)
+        else:
+            values = np.array([float(x) for x in text.split(",") if x.strip()])
+    except ValueError:
+        raise InputError(f"{name}: expected START:STOP:STEP or a comma list, got {text!r}") from None
+    if values.size == 0:
+        raise InputError(f"{name}: empty list from {text!r}")
+    return values

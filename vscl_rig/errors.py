@@ -1,0 +1,29 @@
+"""Exception types of vscl_rig.
+
+Every user mistake (bad config, bad CLI argument, bad model file, bad bag) raises one of these with a
+message naming the offending field and value; the CLI turns it into one line and exit code 2.
+"""
+
+
+class VsclError(Exception):
+    """Base class of all errors that are the user's to fix (no traceback is shown for them)."""
+
+
+class ConfigError(VsclError):
+    """A configuration file or value is invalid."""
+
+
+class ModelError(VsclError):
+    """A model cannot be built or used as asked (mesh, controllability, range ...)."""
+
+
+class InputError(VsclError):
+    """A command-line or function argument is invalid."""
+
+
+class ModelFileError(VsclError):
+    """A plant model file is unreadable, corrupted or of an unknown version."""
+
+
+class BagError(VsclError):
+    """A bag is unreadable, truncated or lacks the needed topics."""

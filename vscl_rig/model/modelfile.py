@@ -1,0 +1,138 @@
+"""Save and load the plant model file (versioned NPZ with the plate config and its hash embedded).
+
+Layout: one ``.npz`` (no pickles) with
+
+- ``format``: the string ``"vscl_rig.plant"`` and ``format_version``: int (``FORMAT_VERSION``);
+- ``config_yaml`` / ``config_sha256``: the plate configuration it was built from and its SHA-256;
+- one array per :class:`~vscl_rig.model.plant.PlantModel` field (``schedule.*`` for the controller);
+- ``payload_sha256``: SHA-256 over every other array (name, dtype, shape, bytes) so that a corrupted
+  file is rejected on load with a clear message instead of producing a wrong plant.
+
+Loading needs only numpy: no FE or DLM code runs.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import json
+import os
+import zipfile
+from dataclasses import fields
+from pathlib import Path
+
+import numpy as np
+
+from vscl_rig.errors import ModelFileError
+from vscl_rig.model.plant import ControllerSchedule, PlantModel
+
+FORMAT = "vscl_rig.plant"
+FORMAT_VERSION = 1
+_OPTIONAL_FLOATS = ("flutter_speed_m_s", "flutter_frequency_hz", "divergence_speed_m_s")
+
+
+def _payload_hash(arrays: dict[str, np.ndarray]) -> str:
+    h = hashlib.sha256()
+    for name in sorted(arrays):
+        a = np.ascontiguousarray(arrays[name])
+        h.update(name.encode())
+        h.update(str(a.dtype).encode())
+        h.update(str(a.shape).encode())
+        h.update(a.tobytes())
+    return h.hexdigest()
+
+
+def _to_arrays(model: PlantModel) -> dict[str, np.ndarray]:
+    arrays: dict[str, np.ndarray] = {}
+    for f in fields(PlantModel):
+        value = getattr(model, f.name)
+        if f.name == "schedule":
+            if value is not None:
+                for g in fields(ControllerSchedule):
+                    arrays[f"schedule.{g.name}"] = np.asarray(getattr(value, g.name))
+            continue
+        if f.name == "extras":
+            arrays["extras_json"] = np.asarray(json.dumps(value))
+            continue
+        if f.name in _OPTIONAL_FLOATS:
+            value = np.nan if value is None else float(value)
+        if value is None:
+            continue
+        arrays[f.name] = np.asarray(value)
+    return arrays
+
+
+def save_plant_model(model: PlantModel, path: str | os.PathLike) -> str:
+    """Write the model file atomically; return the SHA-256 of the written file."""
+    arrays = _to_arrays(model)
+    arrays["format"] = np.asarray(FORMAT)
+    arrays["format_version"] = np.asarray(FORMAT_VERSION)
+    arrays["payload_sha256"] = np.asarray(_payload_hash(arrays))
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    buffer = io.BytesIO()
+    np.savez_compressed(buffer, **arrays)
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    tmp.write_bytes(buffer.getvalue())
+    os.replace(tmp, path)
+    return hashlib.sha256(buffer.getvalue()).hexdigest()
+
+
+def file_sha256(path: str | os.PathLike) -> str:
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def load_plant_model(path: str | os.PathLike) -> PlantModel:
+    """Read a model file; raise :class:`ModelFileError` for a missing, corrupted or unknown file."""
+    path = Path(path)
+    if not path.is_file():
+        raise ModelFileError(f"model file {str(path)!r} does not exist (build it with `vscl-rig build`)")
+    try:
+        with np.load(path, allow_pickle=False) as npz:
+            arrays = {name: npz[name] for name in npz.files}
+    except (OSError, ValueError, zipfile.BadZipFile, EOFError, KeyError) as exc:
+        raise ModelFileError(f"model file {str(path)!r} is not a readable NPZ file ({exc})") from None
+    fmt = str(arrays.get("format", ""))
+    if fmt != FORMAT:
+        raise ModelFileError(f"model file {str(path)!r}: format {fmt!r} is not {FORMAT!r}")
+    version = int(arrays.get("format_version", -1))
+    if version != FORMAT_VERSION:
+        raise ModelFileError(
+            f"model file {str(path)!r}: format_version {version} is not supported (this vscl_rig reads "
+            f"version {FORMAT_VERSION}; rebuild it with `vscl-rig build`)"
+        )
+    stored = str(arrays.pop("payload_sha256", ""))
+    if _payload_hash(arrays) != stored:
+        raise ModelFileError(f"model file {str(path)!r} is corrupted (payload checksum mismatch)")
+    kwargs = {}
+    for f in fields(PlantModel):
+        if f.name == "schedule":
+            keys = [k for k in arrays if k.startswith("schedule.")]
+            if keys:
+                kwargs["schedule"] = ControllerSchedule(
+                    **{
+                        g.name: (str(arrays[f"schedule.{g.name}"]) if g.name == "method"
+                                 else arrays[f"schedule.{g.name}"])
+                        for g in fields(ControllerSchedule)
+                    }
+                )
+            continue
+        if f.name == "extras":
+            kwargs["extras"] = json.loads(str(arrays["extras_json"])) if "extras_json" in arrays else {}
+            continue
+        if f.name not in arrays:
+            continue
+        value = arrays[f.name]
+        if f.name in _OPTIONAL_FLOATS:
+            value = None if np.isnan(value) else float(value)
+        elif value.dtype.kind == "U":
+            value = str(value)
+        elif value.ndim == 0:
+            value = value.item()
+        elif f.name == "airspeed_range_m_s":
+            value = (float(value[0]), float(value[1]))
+        kwargs[f.name] = value
+    try:
+        return PlantModel(**kwargs)
+    except TypeError as exc:
+        raise ModelFileError(f"model file {str(path)!r} lacks a field ({exc})") from None

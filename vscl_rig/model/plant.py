@@ -1,0 +1,209 @@
+"""The plant model: everything the rig needs, independent of the FE and DLM code that produced it.
+
+This object is the contract between the model toolchain (``vscl-rig build``) and the ROS 2 nodes.
+It is saved to / loaded from one versioned NPZ file by :mod:`vscl_rig.model.modelfile`.
+
+State layout (SPEC 6, Roger rational-function aeroelastic model with lag states)::
+
+    x = [q (n), dq/dt (n), x_lag_1 (n), ..., x_lag_nl (n)]
+
+with q the mass-normalised modal coordinates. Inputs ``u = [actuator voltages (n_act), tip force (1)]``
+(V, N; the tip force is positive along +Z). Outputs: tip mid-point displacement (m, +Z) and the sensor
+voltages (V).
+
+Equations (SPEC 6; s_bar = s*c_ref/(2V), q_dyn = rho*V^2/2)::
+
+    Qhh(s_bar) ~ A0 + A1*s_bar + A2*s_bar^2 + sum_j A_{j+3} * s_bar/(s_bar + b_j)
+    Mbar q'' = -(Lambda - q_dyn*A0) q + (rho*V*c/4)*A1 q' + q_dyn * sum_j x_j + Ba v + bf F
+    x_j'     = A_{j+3} q' - (2V/c)*b_j x_j
+    Mbar     = I - (rho*c^2/8)*A2
+
+so that A(V) = A_V0 + V*A_V1 + V^2*A_V2 exactly, with constant matrices (computed once).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.linalg
+
+from vscl_rig.errors import ModelError
+
+
+@dataclass
+class ControllerSchedule:
+    """Gain-scheduled observer-based controller on the 2n-state design model, per airspeed.
+
+    Control law ``u = -K x_hat`` (r = 0); observer ``x_hat' = A x_hat + B u + L (y - C x_hat)``.
+    Arrays are stacked over the scheduled airspeeds (first axis); interpolate linearly in airspeed.
+
+    Attributes
+    ----------
+    airspeeds_m_s : (m,) increasing
+    design_A : (m, 2n, 2n) design-model state matrix at each airspeed
+    design_B : (m, 2n, n_act) input matrix (actuator voltages)
+    design_C : (n_sens, 2n) sensor output matrix (voltages)
+    K : (m, n_act, 2n) state-feedback gains (V per state unit)
+    L : (m, 2n, n_sens) observer gains
+    """
+
+    airspeeds_m_s: np.ndarray
+    design_A: np.ndarray
+    design_B: np.ndarray
+    design_C: np.ndarray
+    K: np.ndarray
+    L: np.ndarray
+    method: str = "pole_placement"
+
+    def interpolate(self, airspeed_m_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(A, B, K, L) at an airspeed, linear between the scheduled points, clamped at the ends."""
+        v = self.airspeeds_m_s
+        if v.size == 1 or airspeed_m_s <= v[0]:
+            i, w = 0, 0.0
+        elif airspeed_m_s >= v[-1]:
+            i, w = v.size - 2, 1.0
+        else:
+            i = int(np.searchsorted(v, airspeed_m_s) - 1)
+            w = (airspeed_m_s - v[i]) / (v[i + 1] - v[i])
+        if v.size == 1:
+            return self.design_A[0], self.design_B[0], self.K[0], self.L[0]
+
+        def lerp(a):
+            return (1.0 - w) * a[i] + w * a[i + 1]
+
+        return lerp(self.design_A), lerp(self.design_B), lerp(self.K), lerp(self.L)
+
+
+@dataclass
+class PlantModel:
+    """Aeroelastic plant of one plate (see module docstring for the equations and state layout)."""
+
+    plate_name: str
+    frequencies_hz: np.ndarray  # (n,)
+    modal_stiffness: np.ndarray  # (n, n) Lambda, 1/s^2
+    actuator_input: np.ndarray  # (n, n_act) Ba = Phi^T(-Kda), modal force per volt
+    sensor_output: np.ndarray  # (n_sens, n) Cs, volt per modal coordinate
+    tip_force_input: np.ndarray  # (n,) modal force of a unit +Z tip force
+    tip_displacement_row: np.ndarray  # (n,) tip w per modal coordinate
+    tip_position_m: np.ndarray  # (2,) X, Y of the tip mid-point
+    air_density_kg_m3: float
+    reference_chord_m: float
+    mach: float
+    k_table: np.ndarray  # (nk,) reduced frequencies (k = omega*c_ref/(2V))
+    qhh_table: np.ndarray  # (nk, n, n) complex
+    lag_roots: np.ndarray  # (nl,) b_j > 0
+    rfa_coeffs: np.ndarray  # (3 + nl, n, n) real: A0, A1, A2, A3...
+    airspeed_range_m_s: tuple[float, float]  # validity of the model (RFA fitted over the k range)
+    flutter_speed_m_s: float | None = None
+    flutter_frequency_hz: float | None = None
+    divergence_speed_m_s: float | None = None
+    voltage_limit_v: float = 1000.0
+    schedule: ControllerSchedule | None = None
+    pk_speeds_m_s: np.ndarray | None = None  # (nv,)
+    pk_table: np.ndarray | None = None  # (n, nv, 6): V, k, g, f_hz, re_p, im_p per mode
+    config_yaml: str = ""
+    config_sha256: str = ""
+    extras: dict = field(default_factory=dict)
+
+    # ------------------------------------------------------------------ sizes and names
+    @property
+    def n_modes(self) -> int:
+        return int(self.frequencies_hz.size)
+
+    @property
+    def n_lags(self) -> int:
+        return int(self.lag_roots.size)
+
+    @property
+    def n_actuators(self) -> int:
+        return int(self.actuator_input.shape[1])
+
+    @property
+    def n_sensors(self) -> int:
+        return int(self.sensor_output.shape[0])
+
+    @property
+    def n_states(self) -> int:
+        return self.n_modes * (2 + self.n_lags)
+
+    @property
+    def state_names(self) -> list[str]:
+        n = self.n_modes
+        names = [f"q{i + 1}" for i in range(n)] + [f"dq{i + 1}" for i in range(n)]
+        for j in range(self.n_lags):
+            names += [f"lag{j + 1}_{i + 1}" for i in range(n)]
+        return names
+
+    @property
+    def input_names(self) -> list[str]:
+        return [f"afc_actuator{j + 1}" for j in range(self.n_actuators)] + ["tip_force"]
+
+    @property
+    def output_names(self) -> list[str]:
+        return ["tip_displacement"] + [f"afc_sensor{j + 1}" for j in range(self.n_sensors)]
+
+    # ------------------------------------------------------------------ matrices
+    def _airspeed_polynomial(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        cached = getattr(self, "_poly_cache", None)
+        if cached is not None:
+            return cached
+        n, nl = self.n_modes, self.n_lags
+        rho, c = self.air_density_kg_m3, self.reference_chord_m
+        A0, A1, A2 = self.rfa_coeffs[0], self.rfa_coeffs[1], self.rfa_coeffs[2]
+        mbar_inv = np.linalg.inv(np.eye(n) - (rho * c**2 / 8.0) * A2)  # SPEC 6: Mbar = I - rho c^2/8 A2
+        ns = self.n_states
+        AV0, AV1, AV2 = np.zeros((ns, ns)), np.zeros((ns, ns)), np.zeros((ns, ns))
+        AV0[:n, n : 2 * n] = np.eye(n)
+        AV0[n : 2 * n, :n] = -mbar_inv @ self.modal_stiffness
+        AV2[n : 2 * n, :n] = mbar_inv @ (0.5 * rho * A0)
+        AV1[n : 2 * n, n : 2 * n] = mbar_inv @ (0.25 * rho * c * A1)
+        for j in range(nl):
+            rows = slice((2 + j) * n, (3 + j) * n)
+            AV2[n : 2 * n, rows] = 0.5 * rho * mbar_inv
+            AV0[rows, n : 2 * n] = self.rfa_coeffs[3 + j]
+            AV1[rows, rows] = -(2.0 / c) * self.lag_roots[j] * np.eye(n)
+        Bq = np.zeros((ns, self.n_actuators + 1))
+        Bq[n : 2 * n, : self.n_actuators] = mbar_inv @ self.actuator_input
+        Bq[n : 2 * n, self.n_actuators] = mbar_inv @ self.tip_force_input
+        self._poly_cache = (AV0, AV1, AV2, Bq)
+        return self._poly_cache
+
+    def check_airspeed(self, airspeed_m_s: float) -> None:
+        lo, hi = self.airspeed_range_m_s
+        if not np.isfinite(airspeed_m_s) or airspeed_m_s < lo or airspeed_m_s > hi:
+            raise ModelError(
+                f"airspeed {airspeed_m_s!r} m/s is outside the model's range [{lo:g}, {hi:g}] m/s"
+            )
+
+    def state_matrix(self, airspeed_m_s: float) -> np.ndarray:
+        """Continuous-time A(V) of the RFA model, (n_states, n_states). Refuses V outside the range."""
+        self.check_airspeed(airspeed_m_s)
+        AV0, AV1, AV2, _ = self._airspeed_polynomial()
+        return AV0 + airspeed_m_s * AV1 + airspeed_m_s**2 * AV2
+
+    def input_matrix(self) -> np.ndarray:
+        """Continuous-time B, (n_states, n_act + 1): columns actuator voltages then tip force."""
+        return self._airspeed_polynomial()[3]
+
+    def output_matrix(self) -> np.ndarray:
+        """C, (1 + n_sens, n_states): rows tip displacement then sensor voltages (depend on q only)."""
+        n = self.n_modes
+        C = np.zeros((1 + self.n_sensors, self.n_states))
+        C[0, :n] = self.tip_displacement_row
+        C[1:, :n] = self.sensor_output
+        return C
+
+    def discrete(self, airspeed_m_s: float, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
+        """Exact zero-order-hold discretisation (Ad, Bd) at airspeed V and step dt."""
+        return zoh(self.state_matrix(airspeed_m_s), self.input_matrix(), dt_s)
+
+
+def zoh(A: np.ndarray, B: np.ndarray, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """Exact zero-order-hold discretisation: expm([[A, B], [0, 0]] dt) = [[Ad, Bd], [0, I]]."""
+    nx, nu = B.shape
+    aug = np.zeros((nx + nu, nx + nu))
+    aug[:nx, :nx] = A
+    aug[:nx, nx:] = B
+    phi = scipy.linalg.expm(aug * dt_s)
+    return phi[:nx, :nx], phi[:nx, nx:]

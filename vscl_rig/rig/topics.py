@@ -1,0 +1,88 @@
+"""The one place where the rig's topic names, message types, QoS and units are defined.
+
+The README's topic table is generated from / must agree with ``TOPICS`` (a test checks it).
+This module imports no rclpy at import time so that the table can be read without ROS; the QoS
+profiles are built on demand by :func:`qos_profile`.
+
+QoS choices (why):
+- Data streams (state, tip displacement, voltages, airspeed, clock) are RELIABLE, KEEP_LAST with a
+  deep queue (``DATA_DEPTH``). Reliable is required in lockstep (every command must arrive) and lets the
+  recorder (reliable, deep) match every publisher; a third-party subscriber with the common
+  sensor-data QoS (best effort) still matches a reliable publisher. Depth >= 100 rides out the shared
+  machine's stalls of tens of milliseconds at 1 kHz (a depth-10 subscriber lost 3-7 % here).
+- Commands (airspeed set-point, trip reset, disturbances) are RELIABLE, depth 10.
+- ``/rig/config`` is RELIABLE + TRANSIENT_LOCAL (latched): late joiners (recorder) get it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+DATA_DEPTH = 1000
+COMMAND_DEPTH = 10
+
+
+@dataclass(frozen=True)
+class Topic:
+    name: str
+    msg_type: str  # ROS 2 type name, e.g. "sensor_msgs/msg/JointState"
+    qos: str  # "data", "command" or "latched"
+    units: str
+    publisher: str
+    description: str
+
+
+TOPICS: dict[str, Topic] = {
+    t.name: t
+    for t in [
+        Topic("/clock", "rosgraph_msgs/msg/Clock", "data", "s", "plant",
+              "simulation time, one message per plant step"),
+        Topic("/tunnel/airspeed", "geometry_msgs/msg/Vector3Stamped", "data", "m/s", "tunnel",
+              "current airspeed: vector.x (flow along +X); y, z = 0"),
+        Topic("/tunnel/airspeed_setpoint", "std_msgs/msg/Float64", "command", "m/s", "user",
+              "commanded airspeed set-point; the tunnel approaches it at its rate limit"),
+        Topic("/tunnel/reset_trip", "std_msgs/msg/Empty", "command", "-", "user",
+              "clears a latched safety trip (also service /tunnel/reset_trip, std_srvs/srv/Trigger)"),
+        Topic("/plant/state", "sensor_msgs/msg/JointState", "data", "-, 1/s", "plant",
+              "modal state: name mode1..modeN, position = q_i, velocity = dq_i/dt (mass-normalised)"),
+        Topic("/plant/tip_displacement", "geometry_msgs/msg/PointStamped", "data", "m", "plant",
+              "transverse displacement w of the tip mid-point: point.z (x, y = its position)"),
+        Topic("/plant/tip_force", "geometry_msgs/msg/WrenchStamped", "command", "N", "user",
+              "disturbance force at the tip mid-point: wrench.force.z, held until the next message"),
+        Topic("/plant/tip_impulse", "geometry_msgs/msg/Vector3Stamped", "command", "N s", "user",
+              "impulsive disturbance at the tip mid-point: vector.z = impulse, applied at the next step"),
+        Topic("/sensor/voltage", "sensor_msgs/msg/JointState", "data", "V", "sensor",
+              "AFC sensor voltages: name afc_sensorJ, position = voltage"),
+        Topic("/controller/actuator_voltage", "sensor_msgs/msg/JointState", "data", "V", "controller",
+              "AFC actuator voltage commands (saturated): name afc_actuatorJ, position = voltage"),
+        Topic("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", "command", "-", "all nodes",
+              "status: achieved rate, overruns, trip state, watchdog, airspeed clamping"),
+        Topic("/rig/config", "std_msgs/msg/String", "latched", "-", "plant",
+              "JSON: model file path and sha256, plate config, node parameters"),
+    ]
+}
+
+
+def qos_profile(kind: str):
+    """Build the rclpy QoSProfile for a topic kind ("data", "command", "latched")."""
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+    if kind == "data":
+        return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=DATA_DEPTH,
+                          reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+    if kind == "command":
+        return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=COMMAND_DEPTH,
+                          reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+    if kind == "latched":
+        return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                          reliability=ReliabilityPolicy.RELIABLE,
+                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    raise ValueError(f"unknown QoS kind {kind!r}")
+
+
+def topic_table_markdown() -> str:
+    """The README table of topics (name, type, QoS, units, publisher, meaning)."""
+    lines = ["| topic | type | QoS | units | published by | meaning |", "|---|---|---|---|---|---|"]
+    for t in TOPICS.values():
+        lines.append(f"| `{t.name}` | `{t.msg_type}` | {t.qos} | {t.units} | {t.publisher} | {t.description} |")
+    return "\n".join(lines)
