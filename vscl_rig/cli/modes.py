@@ -1,0 +1,72 @@
+"""``vscl-rig modes PLATE.yaml``: natural frequencies and mode shapes of a plate (SPEC 1-3)."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from vscl_rig.cli.common import parse_mesh, print_json, progress, step
+from vscl_rig.errors import InputError
+from vscl_rig.model.config import load_plate_config
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("modes", help="natural frequencies and mode shapes of a plate",
+                       description="Build the plate FE model (FSDT Q8 + AFC patches) and solve its first modes.")
+    p.add_argument("plate", help="plate config YAML (e.g. config/plates/bkwd1.yaml)")
+    p.add_argument("--modes", type=int, default=None, help="number of modes (default: the config's)")
+    p.add_argument("--mesh", default=None, metavar="NXxNY", help="override the mesh, e.g. 12x24")
+    p.add_argument("--no-patches", action="store_true", help="remove the AFC patches")
+    p.add_argument("--sensor-circuit", choices=["open", "short"], default=None,
+                   help="sensor electrodes open (default) or short circuit")
+    p.add_argument("--plot", default=None, metavar="DIR", help="write mesh.png and modes.png to DIR")
+    p.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from vscl_rig.model.structure import build_structural_model
+
+    config = load_plate_config(args.plate)
+    mesh = parse_mesh(args.mesh) if args.mesh else None
+    if args.modes is not None and args.modes < 1:
+        raise InputError(f"--modes must be >= 1, got {args.modes}")
+    quiet = args.json
+    with step(f"building and solving {config.name}", quiet=quiet):
+        model = build_structural_model(config, n_modes=args.modes, mesh=mesh,
+                                       include_patches=not args.no_patches, sensor_circuit=args.sensor_circuit)
+    chars = model.mode_character()
+    plots = {}
+    if args.plot:
+        from vscl_rig.model.plots import plot_mesh, plot_modes
+
+        out = Path(args.plot)
+        out.mkdir(parents=True, exist_ok=True)
+        plots = {"mesh": str(plot_mesh(model, out / "mesh.png")), "modes": str(plot_modes(model, out / "modes.png"))}
+        progress(f"plots written to {out}", quiet)
+    if args.json:
+        print_json(
+            {
+                "plate": config.name,
+                "frequencies_hz": model.frequencies_hz,
+                "character": chars,
+                "n_dof": model.n_dof,
+                "n_free_dof": int(model.free_dofs.size),
+                "n_nodes": model.mesh.n_nodes,
+                "n_elements": model.mesh.n_elements,
+                "mesh": [model.mesh.nx, sum(model.mesh.ny_per_segment)],
+                "tip_node": model.tip_node,
+                "tip_xy_m": model.tip_xy,
+                "actuators": model.actuator_names,
+                "sensors": model.sensor_names,
+                "plots": plots,
+            }
+        )
+        return 0
+    print(f"{config.name}: {model.mesh.n_elements} elements ({model.mesh.nx} x {sum(model.mesh.ny_per_segment)}), "
+          f"{model.n_dof} DOF, tip mid-point node {model.tip_node} at "
+          f"({model.tip_xy[0]:.4f}, {model.tip_xy[1]:.4f}) m")
+    print(f"{'mode':>4}  {'f [Hz]':>10}  character")
+    for i, (f, c) in enumerate(zip(model.frequencies_hz, chars, strict=True)):
+        print(f"{i + 1:>4}  {f:>10.3f}  {c}")
+    return 0

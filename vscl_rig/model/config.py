@@ -1,0 +1,407 @@
+"""Plate configuration: the validated schema of ``config/plates/*.yaml`` (pydantic v2).
+
+Why pydantic: it gives typed, nested validation with the failing field's path and the offending value
+in every error, which we turn into one line naming the file, the field and the value
+(:func:`load_plate_config`). Physical checks that span several fields (convex planform, patch inside the
+plate, fibre-path curvature) are model validators here, so a config object that exists is usable.
+
+Units are SI and in the field names (``_m``, ``_Pa``, ``_deg``, ``_kg_m3``, ``_C_m2``, ``_F_m``).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+from pathlib import Path
+from typing import Annotated, Literal
+
+import numpy as np
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+
+from vscl_rig.errors import ConfigError
+
+PositiveFloat = Annotated[float, Field(gt=0, allow_inf_nan=False)]
+FiniteFloat = Annotated[float, Field(allow_inf_nan=False)]
+Point = tuple[FiniteFloat, FiniteFloat]
+
+DEFAULT_CURVATURE_LIMIT_1_M = 3.28  # SPEC 2: manufacturing limit on the fibre-path curvature
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+# --------------------------------------------------------------------------- materials
+class OrthotropicMaterial(_Strict):
+    """Orthotropic lamina (material axes 1 = fibre, 2 = transverse, 3 = thickness)."""
+
+    E1_Pa: PositiveFloat
+    E2_Pa: PositiveFloat
+    nu12: Annotated[float, Field(gt=-1.0, lt=0.5 * 10)]
+    G12_Pa: PositiveFloat
+    G13_Pa: PositiveFloat
+    G23_Pa: PositiveFloat
+    rho_kg_m3: PositiveFloat
+    nu13: float | None = None  # informational (plane-stress plate theory does not use them)
+    nu23: float | None = None
+
+    @model_validator(mode="after")
+    def _stable(self):
+        nu21 = self.nu12 * self.E2_Pa / self.E1_Pa
+        if 1.0 - self.nu12 * nu21 <= 0:
+            raise ValueError(f"nu12 = {self.nu12} with E1/E2 gives a non-positive-definite stiffness")
+        return self
+
+
+class IsotropicMaterial(_Strict):
+    """Isotropic material, a special case of the orthotropic lamina (G = E / (2 (1 + nu)))."""
+
+    E_Pa: PositiveFloat
+    nu: Annotated[float, Field(gt=-1.0, lt=0.5)]
+    rho_kg_m3: PositiveFloat
+
+    def as_orthotropic(self) -> OrthotropicMaterial:
+        g = self.E_Pa / (2.0 * (1.0 + self.nu))
+        return OrthotropicMaterial(E1_Pa=self.E_Pa, E2_Pa=self.E_Pa, nu12=self.nu, G12_Pa=g, G13_Pa=g,
+                                   G23_Pa=g, rho_kg_m3=self.rho_kg_m3)
+
+
+# --------------------------------------------------------------------------- planform
+class SweptPlanform(_Strict):
+    """SPEC 1: root chord ab, slant side bh, leading/trailing sweep alpha/beta, backward|forward."""
+
+    kind: Literal["swept"] = "swept"
+    ab_m: PositiveFloat
+    bh_m: PositiveFloat
+    alpha_deg: Annotated[float, Field(gt=-89.0, lt=89.0)]
+    beta_deg: Annotated[float, Field(gt=-89.0, lt=89.0)]
+    sweep: Literal["backward", "forward"]
+
+    def corners(self) -> np.ndarray:
+        sign = 1.0 if self.sweep == "backward" else -1.0
+        a, b = math.radians(sign * self.alpha_deg), math.radians(sign * self.beta_deg)
+        ab, bh = self.ab_m, self.bh_m
+        lh = bh * math.cos(b)
+        # SPEC 1: O(0,0), A(ab,0), B(ab + bh sin(beta), bh cos(beta)), C(bh cos(beta) tan(alpha), Lh)
+        return np.array([[0.0, 0.0], [ab, 0.0], [ab + bh * math.sin(b), lh], [lh * math.tan(a), lh]])
+
+
+class CornersPlanform(_Strict):
+    """Quadrilateral given by its corners: root-leading, root-trailing, tip-trailing, tip-leading."""
+
+    kind: Literal["corners"] = "corners"
+    corners_xy_m: tuple[Point, Point, Point, Point]
+
+    def corners(self) -> np.ndarray:
+        return np.array(self.corners_xy_m, dtype=float)
+
+
+class Segment(_Strict):
+    corners_xy_m: tuple[Point, Point, Point, Point]
+    ny: Annotated[int, Field(ge=1, le=400)] | None = None  # spanwise elements of this segment
+
+
+class CrankedPlanform(_Strict):
+    """Stacked quadrilaterals in span; the tip edge of one is the root edge of the next."""
+
+    kind: Literal["cranked"] = "cranked"
+    segments: Annotated[list[Segment], Field(min_length=1)]
+
+    @model_validator(mode="after")
+    def _stacked(self):
+        for i in range(1, len(self.segments)):
+            prev = np.array(self.segments[i - 1].corners_xy_m)
+            cur = np.array(self.segments[i].corners_xy_m)
+            if not (np.allclose(prev[3], cur[0], atol=1e-9) and np.allclose(prev[2], cur[1], atol=1e-9)):
+                raise ValueError(
+                    f"segments[{i}]: its root edge {cur[0].tolist()}-{cur[1].tolist()} is not the tip edge "
+                    f"{prev[3].tolist()}-{prev[2].tolist()} of segments[{i - 1}]"
+                )
+        return self
+
+    def corners(self) -> np.ndarray:  # the outline's bounding quadrilateral is not meaningful
+        raise AttributeError("a cranked planform has one quadrilateral per segment: use .quads()")
+
+
+Planform = Annotated[SweptPlanform | CornersPlanform | CrankedPlanform, Field(discriminator="kind")]
+
+
+def planform_quads(planform) -> list[np.ndarray]:
+    """List of (4, 2) corner arrays (root-leading, root-trailing, tip-trailing, tip-leading)."""
+    if isinstance(planform, CrankedPlanform):
+        return [np.array(s.corners_xy_m, dtype=float) for s in planform.segments]
+    return [planform.corners()]
+
+
+def _check_quad(quad: np.ndarray, where: str) -> None:
+    """Convex, counter-clockwise, non-degenerate quadrilateral with its root edge at constant Y."""
+    edges = np.roll(quad, -1, axis=0) - quad
+    cross = edges[:, 0] * np.roll(edges, -1, axis=0)[:, 1] - edges[:, 1] * np.roll(edges, -1, axis=0)[:, 0]
+    scale = np.max(np.abs(edges)) ** 2
+    if np.all(cross < -1e-12 * scale):
+        raise ValueError(f"{where}: corners {quad.tolist()} run clockwise (give root-leading, root-trailing, "
+                         "tip-trailing, tip-leading)")
+    if not np.all(cross > 1e-12 * scale):
+        raise ValueError(f"{where}: corners {quad.tolist()} form a non-convex or self-intersecting "
+                         "quadrilateral (an interior angle is 180 deg or more)")
+    if abs(quad[0, 1] - quad[1, 1]) > 1e-9 * math.sqrt(scale) or abs(quad[2, 1] - quad[3, 1]) > 1e-9 * math.sqrt(scale):
+        raise ValueError(f"{where}: root and tip edges must be at constant Y (flow along +X), got {quad.tolist()}")
+
+
+# --------------------------------------------------------------------------- laminate
+class Ply(_Strict):
+    """One ply: constant angle (``angle_deg``) or a variable-stiffness path <T0/T1> (SPEC 2)."""
+
+    material: str
+    thickness_m: PositiveFloat
+    angle_deg: FiniteFloat | None = None
+    T0_deg: FiniteFloat | None = None
+    T1_deg: FiniteFloat | None = None
+
+    @model_validator(mode="after")
+    def _one_angle(self):
+        constant = self.angle_deg is not None
+        variable = self.T0_deg is not None or self.T1_deg is not None
+        if constant == variable:
+            raise ValueError("give either angle_deg or both T0_deg and T1_deg")
+        if variable and (self.T0_deg is None or self.T1_deg is None):
+            raise ValueError("a variable-stiffness ply needs both T0_deg and T1_deg")
+        return self
+
+    @property
+    def is_variable(self) -> bool:
+        return self.angle_deg is None
+
+    def angle_rad(self, y_m: np.ndarray, span_m: float) -> np.ndarray:
+        """Fibre angle at span positions Y: SPEC 2, theta(Y) = T0 + 2 (T1 - T0)/Lh |Y - Lh/2|."""
+        y_m = np.asarray(y_m, dtype=float)
+        if not self.is_variable:
+            return np.full_like(y_m, math.radians(self.angle_deg))
+        t0, t1 = math.radians(self.T0_deg), math.radians(self.T1_deg)
+        return t0 + 2.0 * (t1 - t0) / span_m * np.abs(y_m - 0.5 * span_m)
+
+    def max_curvature_1_m(self, span_m: float) -> float:
+        """max over Y of kappa = |dtheta/dY * sin(theta)| (SPEC 2), in 1/m."""
+        if not self.is_variable:
+            return 0.0
+        t0, t1 = math.radians(self.T0_deg), math.radians(self.T1_deg)
+        slope = abs(2.0 * (t1 - t0) / span_m)
+        thetas = np.linspace(min(t0, t1), max(t0, t1), 721)
+        return float(slope * np.max(np.abs(np.sin(thetas))))
+
+
+class Laminate(_Strict):
+    """Substrate plies listed bottom (z < 0) to top; ``symmetric: true`` appends the mirror image."""
+
+    plies: Annotated[list[Ply], Field(min_length=1)]
+    symmetric: bool = False
+    curvature_limit_1_m: PositiveFloat = DEFAULT_CURVATURE_LIMIT_1_M
+    allow_curvature_over_limit: bool = False
+
+    def stack(self) -> list[Ply]:
+        return list(self.plies) + (list(reversed(self.plies)) if self.symmetric else [])
+
+    @property
+    def thickness_m(self) -> float:
+        return float(sum(p.thickness_m for p in self.stack()))
+
+
+# --------------------------------------------------------------------------- AFC patches
+class Piezo(_Strict):
+    """AFC electromechanical properties (fibres along X, interdigitated electrodes, E = (-V/het, 0, 0))."""
+
+    e11_C_m2: FiniteFloat
+    e12_C_m2: FiniteFloat
+    e24_C_m2: FiniteFloat = 0.0  # shear-field couplings: inactive for a field along X (documented)
+    e35_C_m2: FiniteFloat = 0.0
+    kappa11_F_m: PositiveFloat
+    kappa22_F_m: PositiveFloat | None = None
+    kappa33_F_m: PositiveFloat | None = None
+    electrode_spacing_m: PositiveFloat = 0.5e-3  # het; not published, 0.5 mm default
+
+
+class Region(_Strict):
+    s: tuple[FiniteFloat, FiniteFloat]
+    t: tuple[FiniteFloat, FiniteFloat]
+
+    @model_validator(mode="after")
+    def _inside(self):
+        for name, (lo, hi) in (("s", self.s), ("t", self.t)):
+            if not (0.0 <= lo < hi <= 1.0):
+                raise ValueError(f"region.{name} = [{lo}, {hi}] is not inside the plate's unit square [0, 1]")
+        return self
+
+
+class Patch(_Strict):
+    name: str
+    role: Literal["actuator", "sensor"]
+    side: Literal["top", "bottom"]
+    region: Region
+    segment: Annotated[int, Field(ge=0)] = 0  # which planform segment (cranked planforms)
+    material: str
+    thickness_m: PositiveFloat
+    fibre_angle_deg: FiniteFloat = 0.0  # piezo fibres along X (SPEC 2)
+    piezo: Piezo
+
+
+# --------------------------------------------------------------------------- mesh, boundary, aero
+class Mesh(_Strict):
+    nx: Annotated[int, Field(ge=1, le=400)]  # chordwise elements (s)
+    ny: Annotated[int, Field(ge=1, le=400)]  # spanwise elements (t), per segment unless segment.ny
+
+
+class Boundary(_Strict):
+    """Clamped edges of the unit square: root (t=0), tip (t=1), leading (s=0), trailing (s=1)."""
+
+    clamped: Annotated[list[Literal["root", "tip", "leading", "trailing"]], Field(min_length=1)] = ["root"]
+
+
+class Electrical(_Strict):
+    """How the electrodes are connected (SPEC 2)."""
+
+    sensor_circuit: Literal["open", "short"] = "open"  # open: Kme = Kdd - Kds Kss^-1 Ksd
+    actuator_drive: Literal["voltage", "charge"] = "voltage"  # charge: actuator DOF condensed too
+
+
+class Aero(_Strict):
+    """Doublet-lattice model of the planform (SPEC 5)."""
+
+    boxes_chordwise: Annotated[int, Field(ge=1, le=200)] = 10
+    boxes_spanwise: Annotated[int, Field(ge=1, le=400)] = 10
+    reference_chord_m: PositiveFloat | None = None  # default: root chord
+    mach: Annotated[float, Field(ge=0.0, lt=1.0)] = 0.5
+    air_density_kg_m3: PositiveFloat = 1.225
+    wall_image: bool = False
+
+
+class PlateConfig(_Strict):
+    """A complete plate: planform, mesh, materials, laminate, patches, boundary, modes, aero."""
+
+    name: str
+    description: str = ""
+    planform: Planform
+    mesh: Mesh
+    materials: dict[str, OrthotropicMaterial | IsotropicMaterial]
+    laminate: Laminate
+    patches: list[Patch] = []
+    boundary: Boundary = Boundary()
+    electrical: Electrical = Electrical()
+    modes: Annotated[int, Field(ge=1, le=100)] = 4
+    aero: Aero = Aero()
+    tip_amplitude_trip_m: PositiveFloat = 0.02
+
+    @field_validator("materials")
+    @classmethod
+    def _some_material(cls, value):
+        if not value:
+            raise ValueError("at least one material is needed")
+        return value
+
+    @model_validator(mode="after")
+    def _cross_checks(self):
+        quads = planform_quads(self.planform)
+        for i, quad in enumerate(quads):
+            _check_quad(quad, "planform" if len(quads) == 1 else f"planform.segments[{i}]")
+        names = set(self.materials)
+        for i, ply in enumerate(self.laminate.plies):
+            if ply.material not in names:
+                raise ValueError(f"laminate.plies[{i}].material = {ply.material!r} is not among the "
+                                 f"materials {sorted(names)}")
+        span = self.span_m
+        for i, ply in enumerate(self.laminate.plies):
+            kappa = ply.max_curvature_1_m(span)
+            if kappa > self.laminate.curvature_limit_1_m and not self.laminate.allow_curvature_over_limit:
+                raise ValueError(
+                    f"laminate.plies[{i}]: fibre path <{ply.T0_deg}/{ply.T1_deg}> has curvature "
+                    f"{kappa:.3f} 1/m over the limit {self.laminate.curvature_limit_1_m} 1/m "
+                    "(set laminate.allow_curvature_over_limit: true to override)"
+                )
+        for i, patch in enumerate(self.patches):
+            if patch.material not in names:
+                raise ValueError(f"patches[{i}].material = {patch.material!r} is not among the materials "
+                                 f"{sorted(names)}")
+            if patch.segment >= len(quads):
+                raise ValueError(f"patches[{i}].segment = {patch.segment} but the planform has "
+                                 f"{len(quads)} segment(s)")
+        roles = [p.name for p in self.patches]
+        if len(set(roles)) != len(roles):
+            raise ValueError(f"patches: names must be unique, got {roles}")
+        return self
+
+    # ------------------------------------------------------------------ derived quantities
+    def quads(self) -> list[np.ndarray]:
+        return planform_quads(self.planform)
+
+    @property
+    def span_m(self) -> float:
+        """Vertical height Lh of the plate (root at Y = 0 to the tip)."""
+        return float(self.quads()[-1][2:, 1].max())
+
+    @property
+    def root_chord_m(self) -> float:
+        quad = self.quads()[0]
+        return float(quad[1, 0] - quad[0, 0])
+
+    @property
+    def reference_chord_m(self) -> float:
+        return self.aero.reference_chord_m or self.root_chord_m
+
+    def material(self, name: str) -> OrthotropicMaterial:
+        mat = self.materials[name]
+        return mat.as_orthotropic() if isinstance(mat, IsotropicMaterial) else mat
+
+    def with_overrides(self, **changes) -> PlateConfig:
+        """A copy with top-level fields replaced (validated again), e.g. ``mesh=Mesh(nx=8, ny=16)``."""
+        data = self.model_dump()
+        for key, value in changes.items():
+            data[key] = value.model_dump() if isinstance(value, BaseModel) else value
+        return PlateConfig.model_validate(data)
+
+
+# --------------------------------------------------------------------------- loading
+def _format_error(source: str, err: dict) -> str:
+    loc = ".".join(str(p) for p in err.get("loc", ()) if not str(p).startswith("function-after"))
+    # drop the discriminator tag pydantic inserts for unions (e.g. planform.swept.ab_m -> planform.ab_m)
+    loc = loc.replace("planform.swept.", "planform.").replace("planform.corners.", "planform.")
+    loc = loc.replace("planform.cranked.", "planform.")
+    msg = err.get("msg", "invalid").removeprefix("Value error, ")
+    value = err.get("input")
+    shown = "" if isinstance(value, dict) or err.get("type") == "missing" else f" (value: {value!r})"
+    field = f" {loc}:" if loc else ""
+    return f"{source}:{field} {msg}{shown}"
+
+
+def plate_config_from_dict(data: dict, source: str = "<config>") -> PlateConfig:
+    """Validate a configuration mapping; raise :class:`ConfigError` with one line per first error."""
+    if not isinstance(data, dict):
+        raise ConfigError(f"{source}: expected a mapping at the top level, got {type(data).__name__}")
+    try:
+        return PlateConfig.model_validate(data)
+    except ValidationError as exc:
+        errors = exc.errors()
+        more = f" (+{len(errors) - 1} more)" if len(errors) > 1 else ""
+        raise ConfigError(_format_error(source, errors[0]) + more) from None
+
+
+def load_plate_config(path: str | Path) -> PlateConfig:
+    """Read and validate a plate YAML file. Errors name the file, the field and the value."""
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot read plate config ({exc.strerror})") from None
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{path}: not valid YAML ({str(exc).splitlines()[0]})") from None
+    return plate_config_from_dict(data, str(path))
+
+
+def config_sha256(config: PlateConfig) -> str:
+    """Hash of the validated configuration (canonical JSON), used by caches and model files."""
+    return hashlib.sha256(config.model_dump_json().encode()).hexdigest()
+
+
+def config_yaml(config: PlateConfig) -> str:
+    return yaml.safe_dump(config.model_dump(mode="json"), sort_keys=False)

@@ -1,0 +1,401 @@
+"""Structural model of a plate: assembly, boundary conditions, electromechanical condensation, modes.
+
+Data flow: :class:`~vscl_rig.model.config.PlateConfig` -> :func:`~vscl_rig.model.mesh.build_mesh` ->
+section properties at Gauss points (:mod:`~vscl_rig.model.laminate`) -> element matrices
+(:mod:`~vscl_rig.model.element_q8_fsdt`) -> sparse K, M and piezo couplings -> modes (SPEC 3) ->
+:class:`StructuralModel`, which the aerodynamics, flutter and state-space modules consume.
+
+Electromechanics (SPEC 2): one voltage DOF per patch (its electrodes connected in parallel). With the
+enthalpy sign convention used here, ``Kda = Kds = integral B^T e^T / het`` (mechanical x electric) and
+``Kaa, Kss = -integral kappa11 / het^2 dV`` (negative), so that
+
+    M u'' + Kdd u + Kda Va + Kds Vs = F,    Ksd u + Kss Vs = 0 (open-circuit sensor)
+    Vs = -Kss^-1 Ksd u,    Kme = Kdd - Kds Kss^-1 Ksd  (a stiffening, rank-one per sensor patch)
+
+exactly as SPEC 2 writes them. Kme is applied in the eigensolver as a low-rank update of the sparse
+Kdd (Woodbury identity in the shift-invert operator), so K stays sparse.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from vscl_rig.errors import ModelError
+from vscl_rig.model.config import Mesh, PlateConfig
+from vscl_rig.model.element_q8_fsdt import (
+    N_DOF,
+    N_DOF_NODE,
+    W,
+    displacement_matrix,
+    gauss_rule,
+    physical_derivatives,
+    shape_functions,
+    strain_matrices,
+)
+from vscl_rig.model.laminate import piezo_resultants, section_properties
+from vscl_rig.model.mesh import PlateMesh, build_mesh, inverse_bilinear_map
+
+FULL_ORDER = 3  # membrane, bending, coupling, mass
+SHEAR_ORDER = 2  # selective reduced integration of the transverse shear (avoids shear locking)
+
+
+@dataclass
+class AssembledSystem:
+    """Full-DOF sparse matrices and electric couplings (before boundary conditions)."""
+
+    K: sp.csr_matrix  # (ndof, ndof) Kdd
+    M: sp.csr_matrix  # (ndof, ndof)
+    coupling: np.ndarray  # (ndof, n_patches) Kda / Kds columns, per volt
+    capacitance: np.ndarray  # (n_patches,) -Kaa / -Kss > 0 [F]
+    patch_masks: dict[str, np.ndarray]
+
+
+def patch_element_masks(config: PlateConfig, mesh: PlateMesh) -> dict[str, np.ndarray]:
+    """0/1 arrays (E,) of the elements whose centre lies in each patch's unit-square region."""
+    masks = {}
+    for patch in config.patches:
+        s, t = mesh.element_center_st[:, 0], mesh.element_center_st[:, 1]
+        inside = (
+            (mesh.element_segment == patch.segment)
+            & (s >= patch.region.s[0]) & (s <= patch.region.s[1])
+            & (t >= patch.region.t[0]) & (t <= patch.region.t[1])
+        )
+        if not inside.any():
+            raise ModelError(f"patch {patch.name!r}: region s={list(patch.region.s)}, t={list(patch.region.t)} "
+                             "covers no element centre on this mesh; refine the mesh")
+        masks[patch.name] = inside.astype(float)
+    return masks
+
+
+def element_dofs(elements: np.ndarray) -> np.ndarray:
+    """(E, 40) global DOF numbers, node-major: 5 * node + component."""
+    return (N_DOF_NODE * elements[:, :, None] + np.arange(N_DOF_NODE)).reshape(elements.shape[0], N_DOF)
+
+
+def assemble(config: PlateConfig, mesh: PlateMesh, include_patches: bool = True) -> AssembledSystem:
+    """Vectorised assembly of Kdd, M and the piezo couplings over all elements and Gauss points."""
+    xy_e = mesh.nodes_xy[mesh.elements]  # (E, 8, 2)
+    masks = patch_element_masks(config, mesh) if include_patches else {}
+
+    # full integration: membrane / bending / coupling, mass, piezo
+    pts, wts = gauss_rule(FULL_ORDER)
+    N, dN = shape_functions(pts[:, 0], pts[:, 1])
+    det_j, dN_xy = physical_derivatives(xy_e, dN)
+    y_gp = np.einsum("pn,en->ep", N, xy_e[:, :, 1])
+    props = section_properties(config, y_gp, masks, include_patches)
+    Bm, Bb, _ = strain_matrices(N, dN_xy)
+    dv = det_j * wts  # (E, p)
+    # SPEC 2: [N; M] = [A B; B D] [eps0; kappa]
+    Ke = np.einsum("ep,epai,epab,epbj->eij", dv, Bm, props.A, Bm, optimize=True)
+    KmB = np.einsum("ep,epai,epab,epbj->eij", dv, Bm, props.B, Bb, optimize=True)
+    Ke += KmB + KmB.transpose(0, 2, 1)
+    Ke += np.einsum("ep,epai,epab,epbj->eij", dv, Bb, props.D, Bb, optimize=True)
+
+    # consistent mass with I0, I1, I2: T = 1/2 int I0 (u0'^2+v0'^2+w0'^2) + 2 I1 (u0' tx' + v0' ty') + I2 (tx'^2+ty'^2)
+    Nu = displacement_matrix(N)  # (p, 5, 40)
+    inertia = np.zeros(props.I0.shape + (5, 5))
+    for c in range(3):
+        inertia[..., c, c] = props.I0
+    for a, b in ((0, 3), (1, 4)):
+        inertia[..., a, b] = inertia[..., b, a] = props.I1
+        inertia[..., b, b] = props.I2
+    Me = np.einsum("ep,pai,epab,pbj->eij", dv, Nu, inertia, Nu, optimize=True)
+
+    # selective reduced integration of the transverse shear
+    pts_s, wts_s = gauss_rule(SHEAR_ORDER)
+    Ns, dNs = shape_functions(pts_s[:, 0], pts_s[:, 1])
+    det_js, dNs_xy = physical_derivatives(xy_e, dNs)
+    y_gs = np.einsum("pn,en->ep", Ns, xy_e[:, :, 1])
+    props_s = section_properties(config, y_gs, masks, include_patches)
+    _, _, Bs = strain_matrices(Ns, dNs_xy)
+    Ke += np.einsum("ep,epai,epab,epbj->eij", det_js * wts_s, Bs, props_s.As, Bs, optimize=True)
+
+    dofs = element_dofs(mesh.elements)
+    ndof = N_DOF_NODE * mesh.n_nodes
+    rows = np.repeat(dofs, N_DOF, axis=1).ravel()
+    cols = np.tile(dofs, (1, N_DOF)).ravel()
+    K = sp.csr_matrix((Ke.ravel(), (rows, cols)), shape=(ndof, ndof))
+    M = sp.csr_matrix((Me.ravel(), (rows, cols)), shape=(ndof, ndof))
+    K = 0.5 * (K + K.T)
+    M = 0.5 * (M + M.T)
+
+    coupling = np.zeros((ndof, len(masks)))
+    capacitance = np.zeros(len(masks))
+    for j, patch in enumerate(config.patches if include_patches else []):
+        n_vec, m_vec, cap_area = piezo_resultants(config, patch)
+        w_mask = dv * masks[patch.name][:, None]
+        fe = np.einsum("ep,epai,a->ei", w_mask, Bm, n_vec) + np.einsum("ep,epai,a->ei", w_mask, Bb, m_vec)
+        np.add.at(coupling[:, j], dofs.ravel(), fe.ravel())
+        capacitance[j] = cap_area * float(w_mask.sum())
+    return AssembledSystem(K=K.tocsr(), M=M.tocsr(), coupling=coupling, capacitance=capacitance,
+                           patch_masks=masks)
+
+
+@dataclass
+class StructuralModel:
+    """The plate's structural model, its modes and modal matrices (SPEC 3).
+
+    DOF numbering of the full vectors: ``5 * node + [u0, v0, w0, theta_x, theta_y]``.
+    Matrices named as in the paper (Kdd, Kda, Kss ...) are on the free DOFs.
+    """
+
+    config: PlateConfig
+    mesh: PlateMesh
+    free_dofs: np.ndarray  # (nf,) indices into the full DOF vector
+    Kdd: sp.csr_matrix  # (nf, nf) mechanical stiffness
+    M: sp.csr_matrix  # (nf, nf)
+    Kda: np.ndarray  # (nf, n_act) actuator coupling per volt
+    Kds: np.ndarray  # (nf, n_sens) sensor coupling per volt
+    Kaa: np.ndarray  # (n_act, n_act) diagonal, negative
+    Kss: np.ndarray  # (n_sens, n_sens) diagonal, negative
+    actuator_names: list[str]
+    sensor_names: list[str]
+    frequencies_hz: np.ndarray  # (n,)
+    phi_free: np.ndarray  # (nf, n) mass-normalised, sign-normalised
+    tip_node: int
+    stiffening: list[tuple[np.ndarray, float]] = field(default_factory=list)  # (vector, 1/cap) terms of Kme
+
+    # ---------------------------------------------------------------- derived, cheap
+    @property
+    def nodes_xy(self) -> np.ndarray:
+        return self.mesh.nodes_xy
+
+    @property
+    def elements(self) -> np.ndarray:
+        return self.mesh.elements
+
+    @property
+    def n_modes(self) -> int:
+        return int(self.frequencies_hz.size)
+
+    @property
+    def n_dof(self) -> int:
+        return int(N_DOF_NODE * self.mesh.n_nodes)
+
+    @property
+    def omega_rad_s(self) -> np.ndarray:
+        return 2.0 * np.pi * self.frequencies_hz
+
+    @property
+    def modal_stiffness(self) -> np.ndarray:
+        """Lambda = Phi^T Kme Phi = diag(omega^2) (SPEC 3), (n, n) 1/s^2."""
+        return np.diag(self.omega_rad_s**2)
+
+    @property
+    def mode_shapes(self) -> np.ndarray:
+        """(N*5, n) full DOF vectors (zeros on constrained DOFs)."""
+        full = np.zeros((self.n_dof, self.n_modes))
+        full[self.free_dofs] = self.phi_free
+        return full
+
+    @property
+    def mode_w(self) -> np.ndarray:
+        """(N, n) transverse displacement of every node for each mode."""
+        return self.mode_shapes[W::N_DOF_NODE]
+
+    @property
+    def tip_xy(self) -> np.ndarray:
+        return self.mesh.nodes_xy[self.tip_node]
+
+    def free_index(self, node: int, component: int = W) -> int:
+        dof = N_DOF_NODE * node + component
+        pos = np.searchsorted(self.free_dofs, dof)
+        if pos >= self.free_dofs.size or self.free_dofs[pos] != dof:
+            raise ModelError(f"DOF {component} of node {node} is constrained")
+        return int(pos)
+
+    @property
+    def tip_force_modal(self) -> np.ndarray:
+        """Modal force of a unit +Z force at the tip mid-point, (n,) (SPEC 3)."""
+        return self.phi_free[self.free_index(self.tip_node)].copy()
+
+    @property
+    def tip_displacement_row(self) -> np.ndarray:
+        """w_tip = row @ q, (n,) (SPEC 3)."""
+        return self.tip_force_modal
+
+    @property
+    def modal_actuator_input(self) -> np.ndarray:
+        """Ba = Phi^T (-Kda), (n, n_act): modal force per actuator volt (SPEC 3)."""
+        return -(self.phi_free.T @ self.Kda)
+
+    @property
+    def modal_sensor_output(self) -> np.ndarray:
+        """Cs = -Kss^-1 Ksd Phi, (n_sens, n): sensor volts per modal coordinate (SPEC 3)."""
+        if not self.sensor_names:
+            return np.zeros((0, self.n_modes))
+        return -np.linalg.solve(self.Kss, self.Kds.T @ self.phi_free)
+
+    def Kme_matvec(self, x: np.ndarray) -> np.ndarray:
+        """Kme @ x with Kme = Kdd + sum (c c^T / cap) over the condensed (open-circuit) electrodes."""
+        y = self.Kdd @ x
+        for vec, inv_cap in self.stiffening:
+            y = y + np.outer(vec, inv_cap * (vec @ x)) if x.ndim == 2 else y + vec * (inv_cap * (vec @ x))
+        return y
+
+    def mode_character(self) -> list[str]:
+        """'bending' or 'torsion' per mode, from the tip-edge deflection (mean vs. twist about mid-chord)."""
+        tip = self.mesh.edge_nodes("tip")
+        s = self.mesh.node_st[tip, 0]
+        w = self.mode_w[tip]
+        out = []
+        for i in range(self.n_modes):
+            coef = np.polyfit(s - 0.5, w[:, i], 1)
+            twist, mean = abs(coef[0]) * 0.5, abs(coef[1])
+            mid = self.mesh.node_st[:, 0] == 0.5
+            order = np.argsort(self.mesh.nodes_xy[mid, 1])
+            wm = self.mode_w[mid][order, i]
+            crossings = int(np.sum(np.diff(np.sign(wm[np.abs(wm) > 1e-6 * np.abs(wm).max()])) != 0))
+            kind = "torsion" if twist > mean else "bending"
+            out.append(f"{kind} ({crossings} node{'s' if crossings != 1 else ''} along span)")
+        return out
+
+    def shape_function_eval(self, points_xy: np.ndarray, dx: bool = False, component: int = W) -> sp.csr_matrix:
+        """Exact FE interpolation of one nodal DOF component at arbitrary points.
+
+        Returns H, (P, N) sparse, so that ``field(points) = H @ nodal_values`` (e.g. ``H @ mode_w``);
+        with ``dx=True`` it returns d/dX of the interpolated field. Points must lie on the plate.
+        """
+        points_xy = np.atleast_2d(np.asarray(points_xy, dtype=float))
+        P = points_xy.shape[0]
+        elem = -np.ones(P, dtype=np.int64)
+        nat = np.zeros((P, 2))
+        e_offset = 0
+        for k, (quad, ny) in enumerate(zip(self.mesh.quads, self.mesh.ny_per_segment, strict=True)):
+            st = inverse_bilinear_map(quad, points_xy)
+            tol = 1e-9
+            inside = np.all((st > -tol) & (st < 1 + tol), axis=1) & (elem < 0)
+            st = np.clip(st, 0.0, 1.0)
+            ex = np.minimum((st[:, 0] * self.mesh.nx).astype(np.int64), self.mesh.nx - 1)
+            ey = np.minimum((st[:, 1] * ny).astype(np.int64), ny - 1)
+            local = e_offset + ex * ny + ey  # element order of _segment_grid: ex-major
+            xi = 2.0 * (st[:, 0] * self.mesh.nx - ex) - 1.0
+            eta = 2.0 * (st[:, 1] * ny - ey) - 1.0
+            elem[inside] = local[inside]
+            nat[inside] = np.column_stack([xi, eta])[inside]
+            e_offset += self.mesh.nx * ny
+        if np.any(elem < 0):
+            bad = int(np.flatnonzero(elem < 0)[0])
+            raise ModelError(f"point {points_xy[bad].tolist()} is not on the plate")
+        N, dN = shape_functions(nat[:, 0], nat[:, 1])
+        if dx:
+            xy_e = self.mesh.nodes_xy[self.mesh.elements[elem]]
+            jac = np.einsum("pna,pnb->pab", dN, xy_e)
+            inv = np.linalg.inv(jac)
+            vals = np.einsum("pb,pnb->pn", inv[:, 0, :], dN)
+        else:
+            vals = N
+        rows = np.repeat(np.arange(P), 8)
+        cols = self.mesh.elements[elem].ravel()
+        return sp.csr_matrix((vals.ravel(), (rows, cols)), shape=(P, self.mesh.n_nodes))
+
+
+def constrained_dofs(mesh: PlateMesh, edges: list[str]) -> np.ndarray:
+    nodes = np.unique(np.concatenate([mesh.edge_nodes(e) for e in edges]))
+    return (N_DOF_NODE * nodes[:, None] + np.arange(N_DOF_NODE)).ravel()
+
+
+def _woodbury_inverse(K: sp.csr_matrix, terms: list[tuple[np.ndarray, float]]) -> spla.LinearOperator:
+    """Operator x -> (K + U C U^T)^-1 x, from a sparse LU of K and the Woodbury identity."""
+    lu = spla.splu(K.tocsc())
+    if not terms:
+        return spla.LinearOperator(K.shape, matvec=lu.solve, dtype=float)
+    U = np.column_stack([t[0] for t in terms])
+    C_inv = np.diag([1.0 / t[1] for t in terms])
+    KiU = lu.solve(U)
+    small = np.linalg.inv(C_inv + U.T @ KiU)
+
+    def solve(x):
+        y = lu.solve(np.asarray(x).ravel())
+        return y - KiU @ (small @ (U.T @ y))
+
+    return spla.LinearOperator(K.shape, matvec=solve, dtype=float)
+
+
+def build_structural_model(
+    config: PlateConfig,
+    n_modes: int | None = None,
+    mesh: tuple[int, int] | None = None,
+    include_patches: bool = True,
+    sensor_circuit: str | None = None,
+    actuator_drive: str | None = None,
+) -> StructuralModel:
+    """Mesh, assemble and solve the plate's first modes (SPEC 1-3).
+
+    Parameters
+    ----------
+    config : validated plate configuration
+    n_modes : number of modes (default ``config.modes``)
+    mesh : (nx, ny) override of ``config.mesh``
+    include_patches : False removes the AFC patches (their plies and couplings)
+    sensor_circuit, actuator_drive : override ``config.electrical`` ("open"/"short", "voltage"/"charge")
+    """
+    n_modes = int(n_modes or config.modes)
+    if mesh is not None:
+        config = config.with_overrides(mesh=Mesh(nx=mesh[0], ny=mesh[1]))
+    sensor_circuit = sensor_circuit or config.electrical.sensor_circuit
+    actuator_drive = actuator_drive or config.electrical.actuator_drive
+    ny_list = [config.mesh.ny] * len(config.quads())
+    if hasattr(config.planform, "segments"):
+        ny_list = [seg.ny or config.mesh.ny for seg in config.planform.segments]
+    plate_mesh = build_mesh(config.quads(), config.mesh.nx, ny_list)
+    system = assemble(config, plate_mesh, include_patches)
+
+    fixed = constrained_dofs(plate_mesh, list(config.boundary.clamped))
+    free = np.setdiff1d(np.arange(system.K.shape[0]), fixed)
+    Kf = system.K[free][:, free].tocsr()
+    Mf = system.M[free][:, free].tocsr()
+    patches = config.patches if include_patches else []
+    act = [j for j, p in enumerate(patches) if p.role == "actuator"]
+    sen = [j for j, p in enumerate(patches) if p.role == "sensor"]
+    coupling = system.coupling[free]
+    Kda, Kds = coupling[:, act], coupling[:, sen]
+    Kaa = -np.diag(system.capacitance[act]) if act else np.zeros((0, 0))
+    Kss = -np.diag(system.capacitance[sen]) if sen else np.zeros((0, 0))
+
+    # SPEC 2: Kme = Kdd - Kds Kss^-1 Ksd (open-circuit sensors; charge-driven actuators likewise)
+    stiffening = []
+    if sensor_circuit == "open":
+        stiffening += [(Kds[:, i], -1.0 / Kss[i, i]) for i in range(len(sen))]
+    if actuator_drive == "charge":
+        stiffening += [(Kda[:, i], -1.0 / Kaa[i, i]) for i in range(len(act))]
+
+    n_free = free.size
+    if n_modes >= n_free - 1:
+        raise ModelError(f"modes = {n_modes} is too many for a mesh with {n_free} free DOFs")
+    op_inv = _woodbury_inverse(Kf, stiffening)
+    K_op = spla.LinearOperator(Kf.shape, matvec=lambda x: _kme(Kf, stiffening, x), dtype=float)
+    rng = np.random.default_rng(0)  # deterministic ARPACK start vector
+    try:
+        eigval, eigvec = spla.eigsh(K_op, k=n_modes, M=Mf, sigma=0.0, which="LM", OPinv=op_inv,
+                                    v0=rng.standard_normal(n_free), tol=1e-12)
+    except (spla.ArpackError, RuntimeError) as exc:
+        raise ModelError(f"eigensolver failed ({exc}); is the plate clamped?") from None
+    order = np.argsort(eigval)
+    eigval, eigvec = eigval[order], eigvec[:, order]
+    if np.any(eigval <= 0):
+        raise ModelError(f"non-positive eigenvalue {eigval.min():.3g}: the plate is not restrained")
+    # SPEC 3: mass-normalise (Phi^T M Phi = I)
+    eigvec /= np.sqrt(np.einsum("ij,ij->j", eigvec, Mf @ eigvec))
+    # sign: the largest transverse displacement of each mode is positive
+    w_rows = np.flatnonzero(free % N_DOF_NODE == W)
+    idx = w_rows[np.argmax(np.abs(eigvec[w_rows]), axis=0)]
+    eigvec *= np.sign(eigvec[idx, np.arange(n_modes)])
+
+    return StructuralModel(
+        config=config, mesh=plate_mesh, free_dofs=free, Kdd=Kf, M=Mf, Kda=Kda, Kds=Kds, Kaa=Kaa, Kss=Kss,
+        actuator_names=[patches[j].name for j in act], sensor_names=[patches[j].name for j in sen],
+        frequencies_hz=np.sqrt(eigval) / (2.0 * np.pi), phi_free=eigvec, tip_node=plate_mesh.tip_mid_node(),
+        stiffening=stiffening,
+    )
+
+
+def _kme(K: sp.csr_matrix, terms: list[tuple[np.ndarray, float]], x: np.ndarray) -> np.ndarray:
+    y = K @ x
+    for vec, inv_cap in terms:
+        y = y + vec * (inv_cap * (vec @ x))
+    return y
