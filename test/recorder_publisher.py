@@ -1,11 +1,12 @@
 """Test helper process: publishes rig topics (real names/types/QoS from vscl_rig.rig.topics).
 
-    python recorder_publisher.py COUNT RATE_HZ [--forever]
+    python recorder_publisher.py COUNT RATE_HZ [--forever] [--wait=/topic1,/topic2]
 
 Publishes the latched /rig/config once, then waits until the recorder subscribes to every data topic
-(prints ``READY``), then publishes COUNT messages on each of /plant/state (JointState), /plant/tip_displacement
-(PointStamped) and /tunnel/airspeed (Vector3Stamped) at RATE_HZ, the message index ``i`` encoded in the
-payload (JointState position[0], point.z, vector.x) and in the header stamp. Prints ``DONE <count>`` and
+(or the ``--wait`` ones; prints ``READY``), then publishes COUNT messages on each of /plant/state
+(JointState), /plant/tip_displacement (PointStamped) and /tunnel/airspeed (Vector3Stamped) at RATE_HZ,
+the message index ``i`` in the payload (JointState position[0], point.z, vector.x) and the stamp.
+Prints ``DONE <count>`` and
 stays alive (so that reliable retransmissions can complete) until SIGINT. With ``--forever`` it keeps
 publishing until killed and prints ``PUBLISHED <i>`` every 100 messages.
 """
@@ -31,6 +32,8 @@ DATA_TOPICS = {"/plant/state": JointState, "/plant/tip_displacement": PointStamp
 def main() -> int:
     count, rate_hz = int(sys.argv[1]), float(sys.argv[2])
     forever = "--forever" in sys.argv
+    wait = [a.split("=", 1)[1].split(",") for a in sys.argv if a.startswith("--wait=")]
+    wait_topics = wait[0] if wait else list(DATA_TOPICS)
     rclpy.init()
     node = rclpy.create_node("recorder_test_publisher")
     pubs = {name: node.create_publisher(cls, name, qos_profile(TOPICS[name].qos))
@@ -39,7 +42,7 @@ def main() -> int:
     config_pub.publish(String(data=json.dumps({"model_sha256": "0" * 64, "test": True})))
     try:
         deadline = time.monotonic() + 30.0
-        while any(p.get_subscription_count() < 1 for p in pubs.values()):
+        while any(pubs[name].get_subscription_count() < 1 for name in wait_topics):
             rclpy.spin_once(node, timeout_sec=0.05)
             if time.monotonic() > deadline:
                 print("TIMEOUT waiting for the recorder", flush=True)

@@ -101,22 +101,21 @@ class RecorderNode:
     """The recorder: a thin rclpy shell around :class:`IncrementalBagWriter`."""
 
     def __init__(self) -> None:
-        from rcl_interfaces.msg import ParameterDescriptor, ParameterType
         from rclpy.node import Node
+        from rclpy.parameter import Parameter
 
         self.node = node = Node("recorder")
         default_output = time.strftime("bag_%Y%m%d_%H%M%S")
         node.declare_parameter("output", default_output)
         node.declare_parameter("storage", "mcap")
-        node.declare_parameter("topics", [], ParameterDescriptor(type=ParameterType.PARAMETER_STRING_ARRAY))
+        node.declare_parameter("topics", Parameter.Type.STRING_ARRAY)  # typed, unset = all topics
         node.declare_parameter("discovery_period_s", 0.5)
         node.declare_parameter("flush_period_s", 0.5)
         node.declare_parameter("drain_quiet_s", 0.3)
         node.declare_parameter("drain_max_s", 3.0)
         p = {name: node.get_parameter(name).value for name in (
-            "output", "storage", "topics", "discovery_period_s", "flush_period_s", "drain_quiet_s",
-            "drain_max_s")}
-        p["topics"] = [t for t in (p["topics"] or []) if t]
+            "output", "storage", "discovery_period_s", "flush_period_s", "drain_quiet_s", "drain_max_s")}
+        p["topics"] = [t for t in (node.get_parameter_or("topics").value or []) if t]  # unset: all
         for name in ("discovery_period_s", "flush_period_s", "drain_quiet_s", "drain_max_s"):
             if not p[name] > 0:
                 raise VsclError(f"parameter {name}: must be > 0, got {p[name]!r}")
@@ -203,9 +202,11 @@ def main(argv: list[str] | None = None) -> int:
 
     signal.signal(signal.SIGINT, request_stop)
     signal.signal(signal.SIGTERM, request_stop)
+    from rclpy.exceptions import ParameterException
+
     try:
         recorder = RecorderNode()
-    except VsclError as exc:
+    except (VsclError, ParameterException) as exc:
         print(f"vscl-rig-recorder: error: {exc}", file=sys.stderr)
         rclpy.try_shutdown()
         return 2
