@@ -265,7 +265,7 @@ class StructuralModel:
         elem = -np.ones(P, dtype=np.int64)
         nat = np.zeros((P, 2))
         e_offset = 0
-        for k, (quad, ny) in enumerate(zip(self.mesh.quads, self.mesh.ny_per_segment, strict=True)):
+        for quad, ny in zip(self.mesh.quads, self.mesh.ny_per_segment, strict=True):
             st = inverse_bilinear_map(quad, points_xy)
             tol = 1e-9
             inside = np.all((st > -tol) & (st < 1 + tol), axis=1) & (elem < 0)

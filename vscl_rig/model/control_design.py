@@ -1,0 +1,201 @@
+"""Controller and observer design (SPEC 6): pole placement, LQR, controllability and observability.
+
+- Target poles: ``"paper"`` shifts every open-loop pole left by sigma (the source's rule; an unstable pole
+  with Re(p) > sigma stays unstable); ``"reflect"`` (the rig's default) first reflects unstable poles into
+  the left half-plane (Re -> -|Re|), then shifts by sigma.
+- Gains with ``control.place`` (Tits-Yang) or ``control.lqr``; the closed-loop poles are checked
+  against the targets after placement.
+- Controllability / observability by the PBH eigenvector test on the energy-scaled model: with
+  ``x = [q; q']`` and ``z = [Omega q; q']`` every state has the units of sqrt(energy), and for each
+  eigenvalue lambda_i the left eigenvector w_i must see the inputs: mu_i = |w_i^H B| / (|w_i| |B|) > tol.
+  The raw Kalman controllability matrix of this system has a condition number near 1e23, so a rank test
+  on it is meaningless; it is reported, not used.
+- Observer: a Luenberger observer by pole placement on (A^T, C^T). Choice: the rig's noise is small and
+  seeded, and a deterministic observer whose poles are a fixed factor faster than the controller's makes
+  the separation-principle closed loop easy to check (its poles are exactly the union of both sets);
+  a steady-state Kalman filter (``control.lqe``) is available as ``observer="kalman"``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import control
+import numpy as np
+
+from vscl_rig.errors import InputError, ModelError
+
+PBH_TOL = 1e-9
+
+
+def target_poles(open_loop: np.ndarray, sigma: float, rule: str = "reflect", min_separation: float = 1e-3
+                 ) -> np.ndarray:
+    """Closed-loop targets: each open-loop pole shifted left by sigma (after reflection for 'reflect')."""
+    if sigma < 0:
+        raise InputError(f"sigma must be >= 0, got {sigma!r}")
+    p = np.asarray(open_loop, dtype=complex).copy()
+    if rule == "reflect":
+        p = -np.abs(p.real) + 1j * p.imag
+    elif rule != "paper":
+        raise InputError(f"pole rule must be 'paper' or 'reflect', got {rule!r}")
+    p = p - sigma
+    # place() cannot put a pole at one location more often than rank(B): separate coincident targets
+    scale = max(1.0, float(np.max(np.abs(p))))
+    for i in range(p.size):
+        for j in range(i):
+            if abs(p[i] - p[j]) < min_separation * scale:
+                p[i] -= min_separation * scale * (1 + 0j)
+    return _conjugate_clean(p)
+
+
+def _conjugate_clean(p: np.ndarray) -> np.ndarray:
+    """Exact conjugate pairs and exactly real poles (place() insists)."""
+    out = []
+    used = np.zeros(p.size, dtype=bool)
+    for i in range(p.size):
+        if used[i]:
+            continue
+        used[i] = True
+        if abs(p[i].imag) < 1e-9 * max(1.0, abs(p[i])):
+            out.append(complex(p[i].real, 0.0))
+            continue
+        j = min((j for j in range(p.size) if not used[j]), key=lambda j: abs(p[j] - np.conj(p[i])), default=None)
+        if j is None:
+            raise ModelError(f"pole {p[i]} has no conjugate partner")
+        used[j] = True
+        out += [complex(p[i].real, abs(p[i].imag)), complex(p[i].real, -abs(p[i].imag))]
+    return np.array(out)
+
+
+@dataclass(frozen=True)
+class RankReport:
+    """PBH result: per-eigenvalue measure mu_i (0 = uncontrollable/unobservable), and conditioning."""
+
+    eigenvalues: np.ndarray
+    mu: np.ndarray
+    raw_matrix_condition: float
+    passed: bool
+
+    def summary(self) -> str:
+        return (f"min PBH measure {self.mu.min():.3g} (tol {PBH_TOL:g}); raw Kalman matrix condition "
+                f"{self.raw_matrix_condition:.3g}")
+
+
+def energy_scaling(A: np.ndarray) -> np.ndarray:
+    """Diagonal T with z = T x = [Omega q; q'] for A = [[0, I], [-Lambda, .]] (identity on extra states)."""
+    n2 = A.shape[0]
+    n = n2 // 2
+    scale = np.ones(n2)
+    lam = -np.diag(A[n : 2 * n, :n]) if n2 >= 2 else np.array([])
+    if n and np.allclose(A[:n, n : 2 * n], np.eye(n)) and np.all(lam > 0):
+        scale[:n] = np.sqrt(lam)
+    return np.diag(scale)
+
+
+def pbh_controllability(A: np.ndarray, B: np.ndarray) -> RankReport:
+    """PBH test on the energy-scaled model: mu_i = |w_i^H B| / (|w_i| |B|) for each left eigenvector w_i."""
+    T = energy_scaling(A)
+    Ti = np.linalg.inv(T)
+    As, Bs = T @ A @ Ti, T @ B
+    vals, left = _left_eigenvectors(As)
+    bn = np.linalg.norm(Bs)
+    mu = np.linalg.norm(left.conj().T @ Bs, axis=1) / (np.linalg.norm(left, axis=0) * bn)
+    raw = float(np.linalg.cond(control.ctrb(A, B)))
+    return RankReport(vals, mu, raw, bool(np.all(mu > PBH_TOL)))
+
+
+def pbh_observability(A: np.ndarray, C: np.ndarray) -> RankReport:
+    """Dual PBH test: mu_i = |C v_i| / (|C| |v_i|) for each right eigenvector v_i (energy-scaled)."""
+    T = energy_scaling(A)
+    Ti = np.linalg.inv(T)
+    As, Cs = T @ A @ Ti, C @ Ti
+    vals, right = np.linalg.eig(As)
+    mu = np.linalg.norm(Cs @ right, axis=0) / (np.linalg.norm(right, axis=0) * np.linalg.norm(Cs))
+    raw = float(np.linalg.cond(control.obsv(A, C)))
+    return RankReport(vals, mu, raw, bool(np.all(mu > PBH_TOL)))
+
+
+def _left_eigenvectors(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    vals, vecs = np.linalg.eig(A.T)  # A^T w = lambda w  <=>  w^T A = lambda w^T
+    return vals, vecs.conj()
+
+
+def require_controllable(A, B, what: str = "system") -> RankReport:
+    rep = pbh_controllability(A, B)
+    if not rep.passed:
+        bad = rep.eigenvalues[np.argmin(rep.mu)]
+        raise ModelError(f"{what} is not controllable: eigenvalue {bad:.4g} has PBH measure {rep.mu.min():.3g} "
+                         f"< {PBH_TOL:g} ({rep.summary()})")
+    return rep
+
+
+def require_observable(A, C, what: str = "system") -> RankReport:
+    rep = pbh_observability(A, C)
+    if not rep.passed:
+        bad = rep.eigenvalues[np.argmin(rep.mu)]
+        raise ModelError(f"{what} is not observable: eigenvalue {bad:.4g} has PBH measure {rep.mu.min():.3g} "
+                         f"< {PBH_TOL:g} ({rep.summary()})")
+    return rep
+
+
+def place_gain(A: np.ndarray, B: np.ndarray, poles: np.ndarray, check_tol: float = 1e-4) -> np.ndarray:
+    """K with eig(A - B K) = poles (``control.place``), computed on the energy-scaled model and checked."""
+    T = energy_scaling(A)
+    Ti = np.linalg.inv(T)
+    try:
+        Ks = control.place(T @ A @ Ti, T @ B, poles)
+    except ValueError as exc:
+        raise ModelError(f"pole placement failed: {exc}") from None
+    K = np.asarray(Ks) @ T
+    achieved = np.linalg.eigvals(A - B @ K)
+    if not _same_poles(achieved, poles, check_tol):
+        raise ModelError(f"pole placement is ill-conditioned: placed {np.sort_complex(poles)}, got "
+                         f"{np.sort_complex(achieved)}")
+    return K
+
+
+def _same_poles(a: np.ndarray, b: np.ndarray, rtol: float) -> bool:
+    a, b = list(np.asarray(a)), list(np.asarray(b))
+    for p in a:
+        j = int(np.argmin([abs(p - q) for q in b]))
+        if abs(p - b[j]) > rtol * max(1.0, abs(b[j])):
+            return False
+        b.pop(j)
+    return True
+
+
+def lqr_gain(A, B, Q=None, R=None) -> np.ndarray:
+    """LQR on the energy-scaled model (Q = I on z = [Omega q; q'], R = r I), returned for x."""
+    T = energy_scaling(A)
+    Ti = np.linalg.inv(T)
+    Q = np.eye(A.shape[0]) if Q is None else Q
+    R = np.eye(B.shape[1]) if R is None else R
+    Ks, _, _ = control.lqr(T @ A @ Ti, T @ B, Q, R)
+    return np.asarray(Ks) @ T
+
+
+def observer_gain(A, C, poles: np.ndarray | None = None, method: str = "luenberger",
+                  process_noise=None, sensor_noise=None) -> np.ndarray:
+    """Observer gain L (nx, n_sens): eig(A - L C) = poles (Luenberger) or a steady-state Kalman filter."""
+    if method == "luenberger":
+        return place_gain(A.T, C.T, poles).T
+    if method == "kalman":
+        G = np.eye(A.shape[0])
+        Qn = np.eye(A.shape[0]) if process_noise is None else process_noise
+        Rn = np.eye(C.shape[0]) if sensor_noise is None else sensor_noise
+        L, _, _ = control.lqe(A, G, C, Qn, Rn)
+        return np.asarray(L)
+    raise InputError(f"observer method must be 'luenberger' or 'kalman', got {method!r}")
+
+
+def reference_offset(A, B, C, K) -> np.ndarray:
+    """SPEC 6 offset N so that y tracks r in steady state: N = -(C (A - B K)^-1 B)^-1."""
+    dc = C @ np.linalg.solve(A - B @ K, B)
+    return -np.linalg.pinv(dc)
+
+
+def observer_poles(controller_poles: np.ndarray, factor: float = 2.0, min_real: float = -20.0) -> np.ndarray:
+    """Observer targets: the controller's poles with real parts scaled by ``factor`` (and at most min_real)."""
+    p = np.asarray(controller_poles, dtype=complex)
+    re = np.minimum(factor * p.real, min_real)
+    return _conjugate_clean(re + 1j * p.imag)
