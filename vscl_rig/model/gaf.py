@@ -1,0 +1,387 @@
+"""Generalised aerodynamic forces Qhh(k), their interpolation in k, and the Roger rational fit (SPEC 5, 6).
+
+Definitions (SPEC 5). For harmonic modal motion ``q exp(i omega t)`` at airspeed V the aerodynamic modal
+force is ``(rho V^2 / 2) Qhh(k) q`` with ``k = omega c_ref / (2 V)``. On the DLM boxes::
+
+    w_j(k)  = -(dPhi/dX|_j + i (2 k / c_ref) Phi|_j)          normal-wash per mode   (nb, n)
+    cp(k)   = -Ajj(k)^-1 w_j(k)                                 lifting pressure       (nb, n)
+    Qhh(k)  = Phi|_l^T diag(area) cp(k)                         (n, n) complex, m^2 x (mode units)^2
+
+Interpolation in k: a cubic spline (scipy ``CubicSpline``, not-a-knot) through the tabulated values,
+separately on the real and imaginary parts of every entry. Outside the table it is continued linearly
+(value and slope of the spline at the end), with an :class:`ExtrapolationWarning`; more than
+``max_extrapolation`` (relative to the table's k range) outside is refused with :class:`ModelError`.
+
+Cache: tables are stored as ``.npz`` under ``$VSCL_RIG_CACHE`` (default ``~/.cache/vscl_rig``) in
+``gaf/``, keyed by a SHA-256 of everything they depend on (box geometry, mode shapes on the boxes,
+k list, Mach, kernel, wall image, code version), so a repeated run does not recompute the AICs.
+
+Roger fit (SPEC 6, layout of :mod:`vscl_rig.model.plant`), with ``s_bar = i k``::
+
+    Qhh(i k) ~ A0 + A1 (i k) + A2 (i k)^2 + sum_j A_{j+3} (i k) / (i k + b_j)
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import time
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from scipy.interpolate import CubicSpline
+
+from vscl_rig.errors import InputError, ModelError
+from vscl_rig.model.aero import AeroGrid, build_aero_grid, check_mach, normalwash_matrices
+from vscl_rig.model.spline import ModalSpline, spline_structural_model
+
+GAF_CACHE_VERSION = "gaf-1"
+
+
+class ExtrapolationWarning(UserWarning):
+    """Qhh was needed outside its tabulated reduced-frequency range."""
+
+
+def cache_dir() -> Path:
+    """Root of the on-disk cache: ``$VSCL_RIG_CACHE`` or ``~/.cache/vscl_rig``."""
+    root = os.environ.get("VSCL_RIG_CACHE")
+    return Path(root) if root else Path.home() / ".cache" / "vscl_rig"
+
+
+def check_k_list(k_list) -> np.ndarray:
+    """Validate a reduced-frequency list: non-empty, finite, >= 0; returned sorted and unique."""
+    k = np.asarray(k_list, dtype=float).ravel()
+    if k.size == 0:
+        raise InputError("the reduced-frequency list is empty (give at least two values k >= 0)")
+    bad = k[~np.isfinite(k) | (k < 0)]
+    if bad.size:
+        raise InputError(f"reduced frequencies must be finite and >= 0, got k = {bad[0]!r}")
+    return np.unique(k)
+
+
+def default_k_list(k_max: float = 4.0, n: int = 24) -> np.ndarray:
+    """k = 0 plus ``n - 1`` values geometrically spaced from 0.01 to ``k_max`` (dense where flutter is)."""
+    if k_max <= 0.01:
+        raise InputError(f"k_max must be > 0.01, got {k_max!r}")
+    return np.concatenate([[0.0], np.geomspace(0.01, k_max, n - 1)])
+
+
+def k_list_for(frequencies_hz, speeds_m_s, reference_chord_m: float, n: int = 24,
+               margin: float = 1.5) -> np.ndarray:
+    """A k list covering every mode at every speed: k_max = margin * omega_max c_ref / (2 V_min)."""
+    speeds = np.asarray(speeds_m_s, dtype=float)
+    if speeds.size == 0 or np.any(~np.isfinite(speeds)) or np.any(speeds <= 0):
+        raise InputError(f"airspeeds must be finite and > 0, got {speeds.tolist()!r}")
+    omega_max = 2 * np.pi * float(np.max(frequencies_hz))
+    k_max = max(margin * omega_max * reference_chord_m / (2.0 * speeds.min()), 0.5)
+    return default_k_list(k_max, n)
+
+
+# --------------------------------------------------------------------------- the table
+@dataclass
+class GafTable:
+    """Tabulated generalised aerodynamic forces Qhh(k) of one plate at one Mach number.
+
+    Attributes
+    ----------
+    k : (nk,) reduced frequencies k = omega c_ref / (2 V), increasing
+    qhh : (nk, n, n) complex Qhh(k) (modal force per unit modal coordinate and unit dynamic pressure)
+    mach : Mach number
+    reference_chord_m : c_ref [m]
+    boxes : (chordwise, spanwise) DLM boxes
+    wall_image : reflection plane at the root modelled
+    kernel : panelaero kernel approximation
+    spline_method : how the modes were interpolated to the boxes ("fe" or "ips")
+    cache_key : SHA-256 of the inputs ("" if not cached)
+    max_extrapolation : allowed extrapolation outside [k_min, k_max] as a fraction of k_max
+    """
+
+    k: np.ndarray
+    qhh: np.ndarray
+    mach: float
+    reference_chord_m: float
+    boxes: tuple[int, int] = (0, 0)
+    wall_image: bool = False
+    kernel: str = "parabolic"
+    spline_method: str = ""
+    cache_key: str = ""
+    compute_time_s: float = 0.0
+    from_cache: bool = False
+    max_extrapolation: float = 0.25
+    _splines: tuple = field(default=None, repr=False, compare=False)
+
+    @property
+    def n_modes(self) -> int:
+        return int(self.qhh.shape[1])
+
+    @property
+    def k_min(self) -> float:
+        return float(self.k[0])
+
+    @property
+    def k_max(self) -> float:
+        return float(self.k[-1])
+
+    def _spl(self):
+        if self._splines is None:
+            if self.k.size < 2:
+                raise ModelError(f"Qhh interpolation needs at least two reduced frequencies, got {self.k}")
+            self._splines = (CubicSpline(self.k, self.qhh.real, axis=0),
+                             CubicSpline(self.k, self.qhh.imag, axis=0))
+        return self._splines
+
+    def check_k(self, k_red: float, where: str = "") -> bool:
+        """True when ``k_red`` lies outside the table (extrapolated); ModelError when too far outside."""
+        span = self.max_extrapolation * self.k_max
+        if k_red < self.k_min - span or k_red > self.k_max + span:
+            raise ModelError(
+                f"Qhh needed at k = {k_red:.4g}{where}, outside the tabulated range "
+                f"[{self.k_min:.4g}, {self.k_max:.4g}] by more than {self.max_extrapolation:.0%} of k_max: "
+                "extend the k list"
+            )
+        return bool(k_red < self.k_min or k_red > self.k_max)
+
+    def at(self, k_red: float, warn: bool = True, deriv: int = 0) -> np.ndarray:
+        """Qhh at one reduced frequency (cubic spline inside the table, linear continuation outside).
+
+        Parameters
+        ----------
+        k_red : float
+            Reduced frequency k = omega c_ref / (2 V).
+        warn : bool
+            Emit :class:`ExtrapolationWarning` when ``k_red`` is outside the table.
+        deriv : {0, 1}
+            0: Qhh(k); 1: dQhh/dk.
+
+        Returns
+        -------
+        (n, n) complex
+        """
+        k_red = float(k_red)
+        outside = self.check_k(k_red)
+        if outside and warn:
+            warnings.warn(f"Qhh extrapolated to k = {k_red:.4g} (table covers [{self.k_min:.4g}, "
+                          f"{self.k_max:.4g}])", ExtrapolationWarning, stacklevel=2)
+        sr, si = self._spl()
+        if not outside:
+            return sr(k_red, deriv) + 1j * si(k_red, deriv)
+        k_end = self.k_min if k_red < self.k_min else self.k_max
+        slope = sr(k_end, 1) + 1j * si(k_end, 1)
+        if deriv == 1:
+            return slope
+        return sr(k_end) + 1j * si(k_end) + slope * (k_red - k_end)
+
+    def qi_over_k(self, k_red: float, warn: bool = True) -> np.ndarray:
+        """QI(k)/k, with its limit dQI/dk at k = 0 (used by the p-k damping term for real roots)."""
+        if k_red <= 1e-9:
+            return self.at(0.0, warn=warn, deriv=1).imag
+        return self.at(k_red, warn=warn).imag / k_red
+
+
+# --------------------------------------------------------------------------- computing it
+def generalized_aero_forces(grid: AeroGrid, modal: ModalSpline, k_list, mach: float,
+                            kernel: str = "parabolic") -> np.ndarray:
+    """Qhh(k) for each k (no caching; plain arrays).
+
+    Parameters
+    ----------
+    grid : AeroGrid
+    modal : ModalSpline
+        Mode shapes on the boxes.
+    k_list : (nk,) reduced frequencies
+    mach : float
+    kernel : {"parabolic", "quartic"}
+
+    Returns
+    -------
+    (nk, n, n) complex Qhh
+    """
+    k_arr = np.asarray(k_list, dtype=float)
+    area = grid.area_m2
+    out = np.empty((k_arr.size, modal.n_modes, modal.n_modes), dtype=complex)
+    for i, ajj in enumerate(normalwash_matrices(grid, mach, k_arr, kernel=kernel)):
+        omega_over_v = 2.0 * k_arr[i] / grid.reference_chord_m  # omega/V [1/m] from k = omega c/(2V)
+        # SPEC 5 / Rodden-Johnson eq. 2-37: w_j = -(dh/dX + i (omega/V) h) at the collocation points
+        downwash = -(modal.dwdx_collocation + 1j * omega_over_v * modal.w_collocation)
+        cp = -np.linalg.solve(ajj, downwash)  # panelaero: Qjj = -Ajj^-1
+        out[i] = modal.w_force.T @ (area[:, None] * cp)  # Q_ih = sum_boxes Phi_i(l) cp_h A
+    return out
+
+
+def _inputs_hash(grid: AeroGrid, modal: ModalSpline, k: np.ndarray, mach: float, kernel: str) -> str:
+    h = hashlib.sha256(GAF_CACHE_VERSION.encode())
+    for arr in (grid.corners_xy_m, np.array([grid.reference_chord_m, float(grid.wall_image), mach]),
+                modal.w_force, modal.w_collocation, modal.dwdx_collocation, k):
+        a = np.ascontiguousarray(arr, dtype=float)
+        h.update(str(a.shape).encode())
+        h.update(a.tobytes())
+    h.update(kernel.encode())
+    return h.hexdigest()
+
+
+def compute_gaf(structural_model, k_list, mach: float | None = None, grid: AeroGrid | None = None,
+                boxes: tuple[int, int] | None = None, kernel: str = "parabolic", spline: str | None = None,
+                use_cache: bool = True) -> GafTable:
+    """Generalised aerodynamic forces of a structural model on its planform's DLM boxes.
+
+    Parameters
+    ----------
+    structural_model
+        From :func:`vscl_rig.model.structure.build_structural_model` (uses ``config``, ``nodes_xy``,
+        ``mode_w`` and, when present, ``shape_function_eval``).
+    k_list : (nk,) array_like
+        Reduced frequencies k = omega c_ref / (2 V) (sorted and deduplicated here).
+    mach : float, optional
+        Default ``config.aero.mach``.
+    grid : AeroGrid, optional
+        Default :func:`build_aero_grid` of the config (with ``boxes`` override).
+    boxes : (nc, ns), optional
+    kernel : {"parabolic", "quartic"}
+    spline : {"fe", "ips"}, optional
+        Mode-shape interpolation (default "fe" when available).
+    use_cache : bool
+
+    Returns
+    -------
+    GafTable
+    """
+    config = structural_model.config
+    mach = check_mach(config.aero.mach if mach is None else mach)
+    k = check_k_list(k_list)
+    if grid is None:
+        grid = build_aero_grid(config, boxes=boxes)
+    modal = spline_structural_model(structural_model, grid, method=spline)
+    key = _inputs_hash(grid, modal, k, mach, kernel)
+    meta = dict(mach=mach, reference_chord_m=grid.reference_chord_m,
+                boxes=(grid.boxes_chordwise, int(sum(grid.boxes_spanwise))), wall_image=grid.wall_image,
+                kernel=kernel, spline_method=modal.method, cache_key=key)
+    path = cache_dir() / "gaf" / f"{key}.npz"
+    if use_cache and path.is_file():
+        try:
+            with np.load(path) as data:
+                return GafTable(k=data["k"], qhh=data["qhh"], from_cache=True, **meta)
+        except (OSError, KeyError, ValueError):
+            pass  # a damaged cache entry is recomputed and overwritten
+    t0 = time.perf_counter()
+    qhh = generalized_aero_forces(grid, modal, k, mach, kernel)
+    table = GafTable(k=k, qhh=qhh, compute_time_s=time.perf_counter() - t0, **meta)
+    if use_cache:
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            tmp = path.with_suffix(f".{os.getpid()}.tmp.npz")
+            np.savez(tmp, k=k, qhh=qhh)
+            os.replace(tmp, path)
+        except OSError as exc:
+            warnings.warn(f"could not write the Qhh cache {path}: {exc}", stacklevel=2)
+    return table
+
+
+# --------------------------------------------------------------------------- Roger fit
+@dataclass
+class RfaFit:
+    """Roger rational-function approximation of Qhh(k) (layout of :class:`~vscl_rig.model.plant.PlantModel`).
+
+    Attributes
+    ----------
+    coeffs : (3 + nl, n, n) real: A0, A1, A2, A3 ... (``Qhh(s) ~ A0 + A1 s + A2 s^2 + sum A_{j+3} s/(s+b_j)``,
+        s = i k)
+    lag_roots : (nl,) b_j > 0 (in units of the reduced frequency)
+    k : (nk,) reduced frequencies fitted
+    error_per_k : (nk,) ||Q_fit(k) - Q(k)||_F / max_k ||Q(k)||_F
+    max_error : max of ``error_per_k``
+    """
+
+    coeffs: np.ndarray
+    lag_roots: np.ndarray
+    k: np.ndarray
+    error_per_k: np.ndarray
+
+    @property
+    def max_error(self) -> float:
+        return float(np.max(self.error_per_k))
+
+    def evaluate(self, k_red) -> np.ndarray:
+        """Fitted Qhh at reduced frequencies: (nk, n, n) complex (or (n, n) for a scalar)."""
+        return rfa_evaluate(self.coeffs, self.lag_roots, k_red)
+
+
+def default_lag_roots(k_max: float, n_lags: int = 4) -> np.ndarray:
+    """Lag roots spread geometrically over the fitted range: b_j in [0.1, 1] * min(k_max, 2)."""
+    top = min(float(k_max), 2.0)
+    return np.geomspace(0.1 * top, top, n_lags) if n_lags > 1 else np.array([0.5 * top])
+
+
+def rfa_evaluate(coeffs: np.ndarray, lag_roots: np.ndarray, k_red) -> np.ndarray:
+    """Roger form at s = i k: A0 + A1 s + A2 s^2 + sum_j A_{j+3} s/(s + b_j)."""
+    k_arr = np.atleast_1d(np.asarray(k_red, dtype=float))
+    s = 1j * k_arr
+    basis = [np.ones_like(s), s, s**2] + [s / (s + b) for b in lag_roots]
+    out = np.einsum("mk,mij->kij", np.array(basis), coeffs)
+    return out[0] if np.ndim(k_red) == 0 else out
+
+
+def fit_rfa(gaf: GafTable, lag_roots=None, n_lags: int = 4, k_max: float | None = None,
+            exact_steady: bool = True) -> RfaFit:
+    """Least-squares Roger fit of the tabulated Qhh (SPEC 6).
+
+    Parameters
+    ----------
+    gaf : GafTable
+    lag_roots : (nl,) array_like, optional
+        b_j > 0; default :func:`default_lag_roots` of the fitted k range.
+    n_lags : int
+        Number of lag roots when ``lag_roots`` is not given.
+    k_max : float, optional
+        Fit only the tabulated k <= k_max (default: all).
+    exact_steady : bool
+        Constrain A0 = Qhh(0) (real) so the static aeroelastic behaviour (divergence) is exact; needs
+        k = 0 in the table.
+
+    Returns
+    -------
+    RfaFit
+        ``error_per_k`` over the fitted k values.
+
+    Notes
+    -----
+    With s = i k, real coefficients and one design matrix shared by every (i, j) entry::
+
+        Re: A0 - k^2 A2 + sum_j k^2 / (k^2 + b_j^2) A_{j+3}
+        Im: k A1 + sum_j k b_j / (k^2 + b_j^2) A_{j+3}
+    """
+    mask = np.ones(gaf.k.size, bool) if k_max is None else gaf.k <= k_max
+    k = gaf.k[mask]
+    q = gaf.qhh[mask]
+    if k.size < 2:
+        raise ModelError(f"the Roger fit needs at least two tabulated k, got {k.tolist()}")
+    b = np.asarray(default_lag_roots(k.max(), n_lags) if lag_roots is None else lag_roots, dtype=float)
+    if b.ndim != 1 or np.any(~np.isfinite(b)) or np.any(b <= 0):
+        raise InputError(f"lag roots must be finite and > 0, got {b.tolist()!r}")
+    n = gaf.n_modes
+    nl = b.size
+    k2 = k[:, None] ** 2
+    lag_re = k2 / (k2 + b**2)
+    lag_im = k[:, None] * b / (k2 + b**2)
+    zeros = np.zeros_like(k)[:, None]
+    # columns: A0, A1, A2, A3.. ; rows: real parts then imaginary parts
+    design_re = np.hstack([np.ones_like(k)[:, None], zeros, -k2, lag_re])
+    design_im = np.hstack([zeros, k[:, None], zeros, lag_im])
+    design = np.vstack([design_re, design_im])
+    rhs = np.vstack([q.real.reshape(k.size, -1), q.imag.reshape(k.size, -1)])
+    coeffs = np.zeros((3 + nl, n * n))
+    if exact_steady:
+        if k[0] != 0.0:
+            raise ModelError("exact_steady needs k = 0 in the Qhh table (add 0 to the k list)")
+        coeffs[0] = q[0].real.ravel()
+        rhs = rhs - design[:, :1] @ coeffs[:1]
+        sol, *_ = np.linalg.lstsq(design[:, 1:], rhs, rcond=None)
+        coeffs[1:] = sol
+    else:
+        coeffs, *_ = np.linalg.lstsq(design, rhs, rcond=None)
+    coeffs = coeffs.reshape(3 + nl, n, n)
+    fitted = rfa_evaluate(coeffs, b, k)
+    norm = np.max(np.linalg.norm(q, axis=(1, 2)))
+    err = np.linalg.norm(fitted - q, axis=(1, 2)) / norm
+    return RfaFit(coeffs=coeffs, lag_roots=b, k=k, error_per_k=err)
