@@ -520,3 +520,62 @@ def static_divergence_speed(modal_stiffness, gaf: GafTable, rho: float) -> float
     q = scipy.linalg.eigvals(Lambda, qr0)
     q = q[np.isfinite(q) & (np.abs(q.imag) <= 1e-9 * np.abs(q)) & (q.real > 0)].real
     return float(np.sqrt(2.0 * q.min() / rho)) if q.size else None
+
+
+# --------------------------------------------------------------------------- one call, config to result
+@dataclass
+class FlutterAnalysis:
+    """Everything a flutter run produced: the structural model, the Qhh table, the p-k result, timings."""
+
+    structural_model: object
+    gaf: GafTable
+    result: PkResult
+    timings_s: dict = field(default_factory=dict)
+
+
+def flutter_analysis(config, speeds_m_s, n_modes: int | None = None, mach: float | None = None,
+                     rho: float | None = None, damping_g=None, boxes: tuple[int, int] | None = None,
+                     k_list=None, kernel: str = "parabolic", spline: str | None = None,
+                     use_cache: bool = True, structural_model=None, refine: bool = True) -> FlutterAnalysis:
+    """Plate config -> modes -> Qhh(k) -> p-k sweep and crossings.
+
+    Parameters
+    ----------
+    config : PlateConfig
+    speeds_m_s : (nv,) airspeeds [m/s]
+    n_modes : structural modes (default ``config.modes``)
+    mach, rho : Mach number and air density [kg/m^3] (default ``config.aero``)
+    damping_g : structural damping g, scalar or per mode
+    boxes : (nc, ns) DLM boxes override
+    k_list : reduced frequencies of the Qhh table (default :func:`~vscl_rig.model.gaf.k_list_for` the
+        modes and speeds: k = 0 and 23 values from 0.01 to 1.5 omega_max c_ref / (2 V_min))
+    kernel, spline, use_cache : see :func:`~vscl_rig.model.gaf.compute_gaf`
+    structural_model : reuse an already built model (its modes are used as they are)
+
+    Returns
+    -------
+    FlutterAnalysis
+    """
+    import time
+
+    from vscl_rig.model.gaf import compute_gaf, k_list_for
+
+    speeds = check_speeds(speeds_m_s)
+    timings = {}
+    t0 = time.perf_counter()
+    if structural_model is None:
+        from vscl_rig.model.structure import build_structural_model
+
+        structural_model = build_structural_model(config, n_modes=n_modes)
+    timings["structure_s"] = time.perf_counter() - t0
+    rho = config.aero.air_density_kg_m3 if rho is None else float(rho)
+    if k_list is None:
+        k_list = k_list_for(structural_model.frequencies_hz, speeds, config.reference_chord_m)
+    t0 = time.perf_counter()
+    gaf = compute_gaf(structural_model, k_list, mach=mach, boxes=boxes, kernel=kernel, spline=spline,
+                      use_cache=use_cache)
+    timings["qhh_s"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    result = pk_sweep(structural_model.modal_stiffness, gaf, speeds, rho, damping_g=damping_g, refine=refine)
+    timings["pk_s"] = time.perf_counter() - t0
+    return FlutterAnalysis(structural_model=structural_model, gaf=gaf, result=result, timings_s=timings)

@@ -1,0 +1,164 @@
+"""``vscl-rig flutter PLATE.yaml``: DLM aerodynamics and p-k flutter/divergence analysis (SPEC 5)."""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+from vscl_rig.cli.common import _to_jsonable, parse_mesh, parse_range, print_json, progress, step
+from vscl_rig.errors import InputError
+from vscl_rig.model.config import load_plate_config
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("flutter", help="p-k flutter and divergence analysis of a plate",
+                       description="Modes -> doublet-lattice Qhh(k) (panelaero) -> p-k sweep over airspeeds; "
+                                   "prints the V-g-f table per mode and the flutter/divergence summary.")
+    p.add_argument("plate", help="plate config YAML (e.g. config/plates/swept30_bkwd.yaml)")
+    p.add_argument("--speeds", default="50:300:5", metavar="START:STOP:STEP",
+                   help="airspeeds [m/s], inclusive range or comma list (default 50:300:5)")
+    p.add_argument("--modes", type=int, default=None, help="structural modes (default: the config's)")
+    p.add_argument("--mach", type=float, default=None, help="Mach number (default: config aero.mach)")
+    p.add_argument("--density", type=float, default=None,
+                   help="air density [kg/m^3] (default: config aero.air_density_kg_m3)")
+    p.add_argument("--damping", default=None, metavar="G",
+                   help="structural damping g, one value or a comma list per mode (default 0)")
+    p.add_argument("--boxes", default=None, metavar="NCxNS",
+                   help="DLM boxes chordwise x spanwise (default: the config's)")
+    p.add_argument("--kernel", choices=["parabolic", "quartic"], default="parabolic",
+                   help="panelaero DLM kernel approximation (default parabolic)")
+    p.add_argument("--spline", choices=["fe", "ips"], default=None,
+                   help="mode-shape interpolation to the boxes: exact FE (default) or infinite-plate spline")
+    p.add_argument("--no-cache", action="store_true", help="do not read or write the Qhh cache")
+    p.add_argument("--plot", default=None, metavar="DIR",
+                   help="write vg.png, vf.png and the flutter mode shape(s) to DIR")
+    p.add_argument("--out", default=None, metavar="DIR",
+                   help="save the V-g-f tables (vgf_mode<i>.csv) and flutter.json to DIR")
+    p.add_argument("--json", action="store_true", help="print one JSON object instead of the tables")
+    p.set_defaults(func=run)
+
+
+def _parse_damping(text: str | None):
+    if text is None:
+        return None
+    try:
+        values = [float(x) for x in text.split(",") if x.strip()]
+    except ValueError:
+        raise InputError(f"--damping: expected a number or a comma list, got {text!r}") from None
+    if not values:
+        raise InputError(f"--damping: empty value {text!r}")
+    return values[0] if len(values) == 1 else np.array(values)
+
+
+def summary(analysis, config) -> dict:
+    """The JSON object of ``--json`` (crossings, table per mode, and context)."""
+    sm, gaf, result = analysis.structural_model, analysis.gaf, analysis.result
+    out = result.as_dict()
+    out.update({
+        "plate": config.name,
+        "frequencies_hz": sm.frequencies_hz,
+        "boxes": list(gaf.boxes),
+        "wall_image": gaf.wall_image,
+        "kernel": gaf.kernel,
+        "spline": gaf.spline_method,
+        "k_range": [gaf.k_min, gaf.k_max],
+        "n_k": int(gaf.k.size),
+        "qhh_from_cache": gaf.from_cache,
+        "timings_s": analysis.timings_s,
+    })
+    flutter, divergence = result.first("flutter"), result.first("divergence")
+    out["flutter_speed_m_s"] = flutter.speed_m_s if flutter else None
+    out["flutter_frequency_hz"] = flutter.frequency_hz if flutter else None
+    out["divergence_speed_m_s"] = divergence.speed_m_s if divergence else None
+    return out
+
+
+def _print_tables(analysis, config) -> None:
+    result, gaf = analysis.result, analysis.gaf
+    print(f"{config.name}: p-k, {result.n_modes} modes, Mach {gaf.mach:g}, rho {result.air_density_kg_m3:g} "
+          f"kg/m^3, c_ref {result.reference_chord_m:g} m, DLM {gaf.boxes[0]}x{gaf.boxes[1]} boxes"
+          f"{' + wall image' if gaf.wall_image else ''}, {gaf.k.size} k in [{gaf.k_min:g}, {gaf.k_max:.3g}]")
+    for m in range(result.n_modes):
+        print(f"\nmode {m + 1}")
+        print(f"{'V [m/s]':>9} {'k':>8} {'g':>9} {'f [Hz]':>9} {'Re(p)':>10} {'Im(p)':>10}")
+        for row in result.table(m + 1):
+            print(f"{row[0]:9.2f} {row[1]:8.4f} {row[2]:9.4f} {row[3]:9.3f} {row[4]:10.4f} {row[5]:10.4f}")
+    print()
+    if not result.crossings:
+        v = result.speeds_m_s
+        print(f"no flutter or divergence between {v[0]:g} and {v[-1]:g} m/s")
+    for c in result.crossings:
+        freq = f", {c.frequency_hz:.2f} Hz, k = {c.k:.4f}" if c.type == "flutter" else " (real root)"
+        print(f"{c.type.upper()} in mode {c.mode} at {c.speed_m_s:.2f} m/s{freq}; between "
+              f"{c.bracket_m_s[0]:g} and {c.bracket_m_s[1]:g} m/s of the sweep "
+              f"(grid interpolation {c.speed_interpolated_m_s:.2f} m/s)")
+    if not result.converged.all():
+        bad = np.argwhere(~result.converged)
+        print(f"warning: k iteration not converged at {len(bad)} (mode, speed) points, e.g. mode "
+              f"{bad[0][0] + 1} at {result.speeds_m_s[bad[0][1]]:g} m/s")
+
+
+def save_tables(analysis, config, out_dir: Path) -> list[Path]:
+    """vgf_mode<i>.csv (paper's columns) and flutter.json in ``out_dir``."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    result = analysis.result
+    paths = []
+    for m in range(result.n_modes):
+        path = out_dir / f"vgf_mode{m + 1}.csv"
+        with path.open("w", newline="") as fh:
+            writer = csv.writer(fh)
+            writer.writerow(["V_m_s", "k", "g", "f_hz", "re_p", "im_p"])
+            writer.writerows(result.table(m + 1).tolist())
+        paths.append(path)
+    path = out_dir / "flutter.json"
+    path.write_text(json.dumps(_to_jsonable(summary(analysis, config)), indent=1))
+    paths.append(path)
+    return paths
+
+
+def run(args: argparse.Namespace) -> int:
+    from vscl_rig.model.flutter import flutter_analysis
+    from vscl_rig.model.gaf import ExtrapolationWarning
+
+    config = load_plate_config(args.plate)
+    speeds = parse_range(args.speeds, "--speeds")
+    if args.modes is not None and args.modes < 1:
+        raise InputError(f"--modes must be >= 1, got {args.modes}")
+    boxes = parse_mesh(args.boxes) if args.boxes else None
+    quiet = args.json
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", ExtrapolationWarning)
+        with step(f"flutter analysis of {config.name}", quiet=quiet):
+            analysis = flutter_analysis(config, speeds, n_modes=args.modes, mach=args.mach, rho=args.density,
+                                        damping_g=_parse_damping(args.damping), boxes=boxes, kernel=args.kernel,
+                                        spline=args.spline, use_cache=not args.no_cache)
+    for w in caught:  # stderr, one line each (also with --json: the warning is the user's to see)
+        progress(f"warning: {w.message}")
+    t = analysis.timings_s
+    progress(f"structure {t['structure_s']:.2f} s, Qhh {t['qhh_s']:.2f} s"
+             f"{' (cache)' if analysis.gaf.from_cache else ''}, p-k {t['pk_s']:.2f} s", quiet)
+    extra = {}
+    if args.plot:
+        from vscl_rig.model.flutter_plots import plot_flutter_mode, plot_vf, plot_vg
+
+        out = Path(args.plot)
+        out.mkdir(parents=True, exist_ok=True)
+        extra["plots"] = {"vg": str(plot_vg(analysis.result, out / "vg.png", f"{config.name}: V-g")),
+                          "vf": str(plot_vf(analysis.result, out / "vf.png", f"{config.name}: V-f"))}
+        for i, c in enumerate(analysis.result.crossings):
+            name = f"{c.type}_mode{c.mode}_{i + 1}"
+            extra["plots"][name] = str(plot_flutter_mode(analysis.structural_model, c, out / f"{name}.png"))
+        progress(f"plots written to {out}", quiet)
+    if args.out:
+        extra["tables"] = [str(p) for p in save_tables(analysis, config, Path(args.out))]
+        progress(f"tables written to {args.out}", quiet)
+    if args.json:
+        print_json({**summary(analysis, config), **extra})
+        return 0
+    _print_tables(analysis, config)
+    return 0
