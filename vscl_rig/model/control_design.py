@@ -148,13 +148,13 @@ def place_gain(A: np.ndarray, B: np.ndarray, poles: np.ndarray, check_tol: float
         raise ModelError(f"pole placement failed: {exc}") from None
     K = np.asarray(Ks) @ T
     achieved = np.linalg.eigvals(A - B @ K)
-    if not _same_poles(achieved, poles, check_tol):
+    if not poles_match(achieved, poles, check_tol):
         raise ModelError(f"pole placement is ill-conditioned: placed {np.sort_complex(poles)}, got "
                          f"{np.sort_complex(achieved)}")
     return K
 
 
-def _same_poles(a: np.ndarray, b: np.ndarray, rtol: float) -> bool:
+def poles_match(a: np.ndarray, b: np.ndarray, rtol: float) -> bool:
     a, b = list(np.asarray(a)), list(np.asarray(b))
     for p in a:
         j = int(np.argmin([abs(p - q) for q in b]))

@@ -1,0 +1,94 @@
+"""``vscl-rig transient PLATE``: SPEC 4 tip-load response, uncontrolled or controlled (issue 4)."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+
+from vscl_rig.cli.common import print_json, progress, step
+from vscl_rig.errors import InputError
+from vscl_rig.model.config import load_plate_config
+
+
+def resolve_plate(text: str) -> Path:
+    """A plate config path, or a plate name under config/plates (e.g. 'bkwd1')."""
+    path = Path(text)
+    if path.suffix in (".yaml", ".yml") or path.exists():
+        return path
+    shipped = Path(__file__).resolve().parents[2] / "config" / "plates" / f"{text}.yaml"
+    if shipped.is_file():
+        return shipped
+    raise InputError(f"plate {text!r}: no such file and no shipped config/plates/{text}.yaml")
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("transient", help="tip-load transient response (Newmark and state space)",
+                       description="SPEC 4: 100 sin(2 pi 50 t) N at the tip for 0.1 s, 0.5 s simulated, 4 modes.")
+    p.add_argument("plate", help="plate config YAML or shipped plate name (bkwd1, frwd2, ...)")
+    p.add_argument("--controlled", action="store_true", help="also run with pole-placement control")
+    p.add_argument("--sigma", type=float, default=10.0, help="pole shift for control [1/s] (default 10)")
+    p.add_argument("--rule", choices=["paper", "reflect"], default="paper", help="pole target rule")
+    p.add_argument("--plot", default=None, metavar="DIR", help="write transient.png to DIR")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from vscl_rig.model.scenarios import transient_scenario
+    from vscl_rig.model.statespace import ModalModel
+    from vscl_rig.model.structure import build_structural_model
+
+    if args.sigma < 0:
+        raise InputError(f"--sigma must be >= 0, got {args.sigma}")
+    config = load_plate_config(resolve_plate(args.plate))
+    with step(f"structural model of {config.name}", quiet=args.json):
+        model = ModalModel.from_structural(build_structural_model(config))
+    with step("transient response", quiet=args.json):
+        free = transient_scenario(model)
+        ctrl = transient_scenario(model, True, args.sigma, args.rule) if args.controlled else None
+    main = ctrl or free
+    if args.plot:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        out = Path(args.plot)
+        out.mkdir(parents=True, exist_ok=True)
+        fig, ax = plt.subplots(figsize=(7, 3.5))
+        ax.plot(free.t_s, 1e3 * free.tip_newmark_m, label="uncontrolled")
+        if ctrl:
+            ax.plot(ctrl.t_s, 1e3 * ctrl.tip_newmark_m, label=f"controlled (sigma = {args.sigma:g} 1/s)")
+        ax.set_xlabel("time [s]")
+        ax.set_ylabel("tip mid-point displacement [mm]")
+        ax.set_title(f"{config.name}: SPEC 4 tip load")
+        ax.grid(alpha=0.3)
+        ax.legend()
+        fig.savefig(out / "transient.png", dpi=110, bbox_inches="tight")
+        plt.close(fig)
+        progress(f"plot written to {out / 'transient.png'}", args.json)
+    result = {
+        "plate": config.name,
+        "controlled": bool(ctrl),
+        "tip_peak_m": main.tip_peak_m,
+        "tip_amplitude_last_0p1s_m": main.tip_amplitude_last_0p1s_m,
+        "uncontrolled_tip_amplitude_last_0p1s_m": free.tip_amplitude_last_0p1s_m,
+        "newmark_vs_statespace_rel": main.newmark_vs_statespace,
+        "open_loop_poles": [[p.real, p.imag] for p in main.open_loop_poles],
+    }
+    if ctrl:
+        result["closed_loop_poles"] = [[p.real, p.imag] for p in np.sort_complex(ctrl.closed_loop_poles)]
+        result["sigma"] = args.sigma
+    if args.json:
+        print_json(result)
+        return 0
+    print(f"{config.name}: tip peak {1e3 * main.tip_peak_m:.3f} mm, amplitude over the last 0.1 s "
+          f"{1e3 * main.tip_amplitude_last_0p1s_m:.4f} mm ({'controlled' if ctrl else 'uncontrolled'})")
+    if ctrl:
+        print(f"uncontrolled amplitude over the last 0.1 s: {1e3 * free.tip_amplitude_last_0p1s_m:.4f} mm "
+              f"(ratio {free.tip_amplitude_last_0p1s_m / ctrl.tip_amplitude_last_0p1s_m:.1f})")
+        print("closed-loop poles: " + ", ".join(f"{p:.2f}" for p in np.sort_complex(ctrl.closed_loop_poles)))
+    print(f"Newmark vs state space: max difference {100 * main.newmark_vs_statespace:.4f} % of peak")
+    return 0
