@@ -406,7 +406,7 @@ def check_speeds(speeds_m_s) -> np.ndarray:
         raise InputError("the airspeed list is empty")
     bad = v[~np.isfinite(v) | (v <= 0)]
     if bad.size:
-        raise InputError(f"airspeeds must be finite and > 0, got V = {bad[0]!r} m/s")
+        raise InputError(f"airspeeds must be finite and > 0, got V = {float(bad[0])!r} m/s")
     return np.unique(v)
 
 
@@ -548,7 +548,7 @@ def flutter_analysis(config, speeds_m_s, n_modes: int | None = None, mach: float
     damping_g : structural damping g, scalar or per mode
     boxes : (nc, ns) DLM boxes override
     k_list : reduced frequencies of the Qhh table (default :func:`~vscl_rig.model.gaf.k_list_for` the
-        modes and speeds: k = 0 and 23 values from 0.01 to 1.5 omega_max c_ref / (2 V_min))
+        modes and speeds: :func:`~vscl_rig.model.gaf.default_k_list` up to 1.5 omega_max c_ref / (2 V_min))
     kernel, spline, use_cache : see :func:`~vscl_rig.model.gaf.compute_gaf`
     structural_model : reuse an already built model (its modes are used as they are)
 

@@ -57,26 +57,28 @@ def check_k_list(k_list) -> np.ndarray:
         raise InputError("the reduced-frequency list is empty (give at least two values k >= 0)")
     bad = k[~np.isfinite(k) | (k < 0)]
     if bad.size:
-        raise InputError(f"reduced frequencies must be finite and >= 0, got k = {bad[0]!r}")
+        raise InputError(f"reduced frequencies must be finite and >= 0, got k = {float(bad[0])!r}")
     return np.unique(k)
 
 
-def default_k_list(k_max: float = 4.0, n: int = 24) -> np.ndarray:
-    """k = 0 plus ``n - 1`` values geometrically spaced from 0.01 to ``k_max`` (dense where flutter is)."""
-    if k_max <= 0.01:
-        raise InputError(f"k_max must be > 0.01, got {k_max!r}")
-    return np.concatenate([[0.0], np.geomspace(0.01, k_max, n - 1)])
+def default_k_list(k_max: float = 4.0, n_geometric: int = 12, high_step: float = 0.3) -> np.ndarray:
+    """k = 0; ``n_geometric`` values geometrically spaced in [0.01, 0.5); uniform steps <= ``high_step``
+    from 0.5 to ``k_max`` (Qhh grows like k^2 there, so geometric spacing would be too coarse)."""
+    if not np.isfinite(k_max) or k_max <= 0.5:
+        raise InputError(f"k_max must be > 0.5, got {k_max!r}")
+    low = np.geomspace(0.01, 0.5, n_geometric + 1)[:-1]
+    high = np.linspace(0.5, k_max, int(np.ceil((k_max - 0.5) / high_step)) + 1)
+    return np.concatenate([[0.0], low, high])
 
 
-def k_list_for(frequencies_hz, speeds_m_s, reference_chord_m: float, n: int = 24,
-               margin: float = 1.5) -> np.ndarray:
+def k_list_for(frequencies_hz, speeds_m_s, reference_chord_m: float, margin: float = 1.5) -> np.ndarray:
     """A k list covering every mode at every speed: k_max = margin * omega_max c_ref / (2 V_min)."""
     speeds = np.asarray(speeds_m_s, dtype=float)
     if speeds.size == 0 or np.any(~np.isfinite(speeds)) or np.any(speeds <= 0):
         raise InputError(f"airspeeds must be finite and > 0, got {speeds.tolist()!r}")
     omega_max = 2 * np.pi * float(np.max(frequencies_hz))
-    k_max = max(margin * omega_max * reference_chord_m / (2.0 * speeds.min()), 0.5)
-    return default_k_list(k_max, n)
+    k_max = max(margin * omega_max * reference_chord_m / (2.0 * speeds.min()), 1.0)
+    return default_k_list(k_max)
 
 
 # --------------------------------------------------------------------------- the table
