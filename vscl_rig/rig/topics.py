@@ -36,7 +36,7 @@ TOPICS: dict[str, Topic] = {
     t.name: t
     for t in [
         Topic("/clock", "rosgraph_msgs/msg/Clock", "data", "s", "plant",
-              "simulation time, one message per plant step"),
+              "simulation time, every plant step at or below `clock_rate_hz` (default 100 Hz)"),
         Topic("/tunnel/airspeed", "geometry_msgs/msg/Vector3Stamped", "data", "m/s", "tunnel",
               "current airspeed: vector.x (flow along +X); y, z = 0"),
         Topic("/tunnel/airspeed_setpoint", "std_msgs/msg/Float64", "command", "m/s", "user",
@@ -86,3 +86,35 @@ def topic_table_markdown() -> str:
     for t in TOPICS.values():
         lines.append(f"| `{t.name}` | `{t.msg_type}` | {t.qos} | {t.units} | {t.publisher} | {t.description} |")
     return "\n".join(lines)
+
+
+# ------------------------------------------------------------------------------------------------
+# rclpy helpers (import rclpy and the message packages only when called).
+
+#: Service clearing a latched trip (same name as the topic; services and topics do not collide).
+RESET_TRIP_SERVICE = "/tunnel/reset_trip"
+RESET_TRIP_SERVICE_TYPE = "std_srvs/srv/Trigger"
+
+#: ``DiagnosticStatus.name`` of each node's status on ``/diagnostics``.
+DIAGNOSTIC_NAMES = {node: f"vscl_rig/{node}" for node in ("plant", "sensor", "controller", "tunnel")}
+
+
+def message_class(topic_name: str):
+    """The rclpy message class of a topic in :data:`TOPICS` (e.g. ``sensor_msgs.msg.JointState``)."""
+    import importlib
+
+    package, _, name = TOPICS[topic_name].msg_type.split("/")
+    return getattr(importlib.import_module(f"{package}.msg"), name)
+
+
+def create_publisher(node, topic_name: str):
+    """Publisher on a documented topic with its documented type and QoS."""
+    topic = TOPICS[topic_name]
+    return node.create_publisher(message_class(topic_name), topic.name, qos_profile(topic.qos))
+
+
+def create_subscription(node, topic_name: str, callback):
+    """Subscription to a documented topic with its documented type and QoS."""
+    topic = TOPICS[topic_name]
+    return node.create_subscription(message_class(topic_name), topic.name, callback,
+                                    qos_profile(topic.qos))

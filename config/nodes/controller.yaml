@@ -1,0 +1,18 @@
+# Parameters of the controller node (ROS 2 params-file format; override with --ros-args -p name:=value).
+# Defaults = vscl_rig/rig/core/params.py; `run time: yes` parameters may be changed while it runs.
+/**:
+  ros__parameters:
+    # plant model file (controller schedule); required
+    model_file: ""
+    # closed loop when true; false commands 0 V (observer keeps running) (run time: yes)
+    enabled: true
+    # actuator saturation +/-, V (run time: yes)
+    voltage_limit_v: 1000.0
+    # wall time without sensor data after which 0 V is commanded (run time: yes)
+    watchdog_timeout_s: 0.1
+    # airspeed resolution of the cached observer discretisations (0 = exact)
+    airspeed_quantum_m_s: 0.01
+    # process sample t only once the airspeed at t is known
+    lockstep: false
+    # wall time between /diagnostics messages
+    diagnostics_period_s: 0.2

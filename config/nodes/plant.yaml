@@ -1,0 +1,34 @@
+# Parameters of the plant node (ROS 2 params-file format; override with --ros-args -p name:=value).
+# Defaults = vscl_rig/rig/core/params.py; `run time: yes` parameters may be changed while it runs.
+/**:
+  ros__parameters:
+    # plant model file (.npz from `vscl-rig build`); required
+    model_file: ""
+    # integration step rate (simulation time), Hz
+    rate_hz: 1000.0
+    # /clock publication rate in simulation time (0 = every step)
+    clock_rate_hz: 100.0
+    # simulated seconds per wall second in real-time mode
+    real_time_factor: 1.0
+    # wait for the controller's command and the tunnel's airspeed each step
+    lockstep: false
+    # lockstep: wall time to wait for a command/airspeed before treating it as stale
+    lockstep_timeout_s: 1.0
+    # lockstep: wall time to wait for the first command
+    startup_timeout_s: 60.0
+    # real-time: a command older than this (wall s) is stale and the actuator voltage goes to zero (run time: yes)
+    command_timeout_s: 0.05
+    # airspeed resolution of the cached discretisations (0 = exact: rediscretise whenever V changes)
+    airspeed_quantum_m_s: 0.01
+    # initial tip displacement of the disturbance shape, m
+    initial_disturbance_m: 0.001
+    # 'flutter' (critical eigenvector at the flutter speed), 'modeN' or 'none'
+    initial_disturbance_shape: "flutter"
+    # white tip-force disturbance, rms N per step (run time: yes)
+    tip_force_noise_rms_n: 1.0
+    # seed of the tip-force noise (numpy default_rng)
+    noise_seed: 1
+    # tip displacement treated as divergence (state frozen, rig trips)
+    divergence_limit_m: 1.0
+    # wall time between /diagnostics messages
+    diagnostics_period_s: 0.2

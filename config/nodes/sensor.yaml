@@ -1,0 +1,18 @@
+# Parameters of the sensor node (ROS 2 params-file format; override with --ros-args -p name:=value).
+# Defaults = vscl_rig/rig/core/params.py; `run time: yes` parameters may be changed while it runs.
+/**:
+  ros__parameters:
+    # plant model file (sensor matrix Cs); required
+    model_file: ""
+    # sample rate in simulation time, Hz (0 = every plant step; lockstep needs 0)
+    sample_rate_hz: 0.0
+    # white measurement noise, rms V (run time: yes)
+    noise_rms_v: 0.001
+    # seed of the measurement noise (numpy default_rng)
+    noise_seed: 2
+    # ADC resolution (one least significant bit), V (0 = none)
+    adc_lsb_v: 0.0003
+    # ADC input range +/-, V (clipped)
+    adc_range_v: 10.0
+    # lockstep graph (sample every plant step)
+    lockstep: false

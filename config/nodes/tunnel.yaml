@@ -1,0 +1,26 @@
+# Parameters of the tunnel node (ROS 2 params-file format; override with --ros-args -p name:=value).
+# Defaults = vscl_rig/rig/core/params.py; `run time: yes` parameters may be changed while it runs.
+/**:
+  ros__parameters:
+    # ramp profile YAML (config/profiles/); empty = set-point mode
+    profile_file: ""
+    # airspeed before a set-point arrives (set-point mode)
+    initial_airspeed_m_s: 0.0
+    # rate limit towards a commanded set-point, m/s^2 (run time: yes)
+    setpoint_rate_m_s2: 2.0
+    # set-points above this are clamped (and reported) (run time: yes)
+    max_airspeed_m_s: 400.0
+    # safety trip when |tip displacement| exceeds this, m (run time: yes)
+    trip_amplitude_m: 0.01
+    # ramp-down rate after a trip, m/s^2 (run time: yes)
+    trip_ramp_rate_m_s2: 20.0
+    # airspeed the tunnel ramps down to after a trip (run time: yes)
+    safe_airspeed_m_s: 100.0
+    # airspeed publication rate in simulation time (real-time mode; lockstep publishes every step)
+    rate_hz: 100.0
+    # window of the reported tip amplitude (max |w|), s
+    amplitude_window_s: 0.1
+    # publish the airspeed for every plant step
+    lockstep: false
+    # wall time between /diagnostics messages
+    diagnostics_period_s: 0.2

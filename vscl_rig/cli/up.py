@@ -1,0 +1,87 @@
+"""``vscl-rig up``: run the rig graph (tunnel, plant, sensor, controller [, recorder])."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import yaml
+
+from vscl_rig.cli.common import print_json, progress
+from vscl_rig.errors import InputError
+
+
+def _parse_param(text: str) -> tuple[str, str, object]:
+    try:
+        target, value = text.split("=", 1)
+        node, name = target.split(".", 1)
+    except ValueError:
+        raise InputError(f"--param {text!r}: expected NODE.NAME=VALUE, e.g. plant.rate_hz=500") from None
+    return node, name, yaml.safe_load(value) if value != "" else ""
+
+
+def _model_file(args) -> str:
+    if args.model:
+        return args.model
+    from vscl_rig.rig.launcher import config_dir
+
+    plate_file = config_dir() / "plates" / f"{args.plate}.yaml"
+    if not plate_file.is_file():
+        raise InputError(f"--plate {args.plate!r}: no such plate config {str(plate_file)!r}")
+    target = Path(args.model_dir) / f"{args.plate}.npz"
+    try:
+        from vscl_rig.model.build import build_plant_model
+    except ImportError:
+        raise InputError("--model not given and `vscl-rig build` is not available: build a model file "
+                         "first and pass --model FILE") from None
+    from vscl_rig.model.modelfile import save_plant_model
+
+    if not target.is_file() or target.stat().st_mtime < plate_file.stat().st_mtime:
+        progress(f"building the {args.plate} model file {target} ...", args.quiet)
+        save_plant_model(build_plant_model(plate_file), target)
+    return str(target)
+
+
+def run(args) -> int:
+    from vscl_rig.rig.launcher import LaunchOptions, RigLauncher, config_dir
+
+    overrides: dict[str, dict] = {}
+    for text in args.param or []:
+        node, name, value = _parse_param(text)
+        overrides.setdefault(node, {})[name] = value
+    profile = args.profile
+    if profile is None and not args.no_profile:
+        profile = str(config_dir() / "profiles" / "ramp_150_260.yaml")
+    options = LaunchOptions(model_file=_model_file(args), profile_file=profile, open_loop=args.open_loop,
+                            lockstep=args.lockstep, record_bag=args.record, overrides=overrides,
+                            timeout_s=args.timeout, log_dir=args.log_dir, quiet=args.quiet)
+    code, result = RigLauncher(options).run()
+    if args.json:
+        print_json(result)
+    return code
+
+
+def add_parser(subparsers) -> None:
+    p = subparsers.add_parser(
+        "up", help="run the rig: tunnel, plant, sensor, controller (one process each)",
+        description="Start the rig graph with its parameter files (config/nodes/*.yaml), show progress, "
+                    "stop when the tunnel profile completes (or trips and reaches the safe airspeed). "
+                    "Exit codes: 0 done, 2 bad input, 3 a node died, 4 timeout, 130 interrupted.",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    p.add_argument("--plate", default="bkwd1", help="plate config name (config/plates/NAME.yaml)")
+    p.add_argument("--model", metavar="FILE", help="plant model file (default: build it for --plate)")
+    p.add_argument("--model-dir", default="out/models", help="where --plate models are built")
+    p.add_argument("--profile", metavar="FILE",
+                   help="tunnel ramp profile (default config/profiles/ramp_150_260.yaml)")
+    p.add_argument("--no-profile", action="store_true",
+                   help="no profile: the tunnel follows /tunnel/airspeed_setpoint (stop with Ctrl-C)")
+    p.add_argument("--open-loop", action="store_true", help="controller disabled (0 V)")
+    p.add_argument("--lockstep", action="store_true", help="run the whole graph in lockstep")
+    p.add_argument("--record", metavar="BAG", help="record every rig topic into this bag directory")
+    p.add_argument("--param", action="append", metavar="NODE.NAME=VALUE",
+                   help="override a node parameter (repeatable), e.g. plant.rate_hz=500")
+    p.add_argument("--timeout", type=float, metavar="S", help="wall-clock limit of the run, s")
+    p.add_argument("--log-dir", metavar="DIR", help="directory for the nodes' logs (default: a temp dir)")
+    p.add_argument("--json", action="store_true", help="print the result as one JSON object at the end")
+    p.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    p.set_defaults(func=run)

@@ -1,0 +1,145 @@
+"""Controller node (``vscl-rig-controller``): observer + gain-scheduled pole placement.
+
+Thin shell over :class:`vscl_rig.rig.core.controller_law.ObserverController`. For each
+/sensor/voltage sample it publishes /controller/actuator_voltage with the sample's stamp, saturated
+at ``voltage_limit_v`` (0 V when ``enabled`` is false; switchable at run time). In lockstep the
+sample at t is processed once the airspeed at t is known, so the schedule is evaluated
+deterministically. Watchdog: no sensor data for ``watchdog_timeout_s`` (wall) -> 0 V is commanded
+and reported on /diagnostics.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import deque
+
+import numpy as np
+import rclpy
+
+from vscl_rig.errors import ConfigError
+from vscl_rig.model.modelfile import load_plant_model
+from vscl_rig.rig import topics
+from vscl_rig.rig.core.controller_law import ObserverController, Watchdog
+from vscl_rig.rig.core.params import CONTROLLER_PARAMS
+from vscl_rig.rig.node_common import OK, WARN, RigNode, run_node, set_stamp, stamp_to_ns
+
+
+class ControllerNode(RigNode):
+    def __init__(self):
+        super().__init__("controller", CONTROLLER_PARAMS)
+        p = self.params
+        if not p["model_file"]:
+            raise ConfigError("parameter controller.model_file='': set it to a model file from "
+                              "`vscl-rig build`")
+        self.model = load_plant_model(p["model_file"])
+        self.law = ObserverController(self.model.schedule, p["voltage_limit_v"], p["airspeed_quantum_m_s"],
+                                      reset_gap_s=max(p["watchdog_timeout_s"], 0.01))
+        self.watchdog = Watchdog(p["watchdog_timeout_s"])
+        self.pub = topics.create_publisher(self, "/controller/actuator_voltage")
+        self.diagnostics_pub = topics.create_publisher(self, "/diagnostics")
+        topics.create_subscription(self, "/sensor/voltage", self._on_sensor)
+        topics.create_subscription(self, "/tunnel/airspeed", self._on_airspeed)
+        self._msg = topics.message_class("/controller/actuator_voltage")()
+        self._msg.name = [f"afc_actuator{j + 1}" for j in range(self.model.n_actuators)]
+        self.airspeeds: deque[tuple[int, float]] = deque(maxlen=4096)
+        self.pending: deque[tuple[int, np.ndarray]] = deque()
+        self.last_stamp_ns = -1
+        self.samples = 0
+        self.last_command = np.zeros(self.model.n_actuators)
+        self.watchdog_active = False
+        self.max_abs_command_v = 0.0
+
+    def on_parameter_change(self, name, value) -> None:
+        if name == "voltage_limit_v":
+            self.law.voltage_limit_v = value
+        elif name == "watchdog_timeout_s":
+            self.watchdog.timeout_s = value
+        elif name == "enabled":
+            self.get_logger().info(f"controller {'enabled' if value else 'disabled (open loop)'}")
+
+    def _on_airspeed(self, msg) -> None:
+        self.airspeeds.append((stamp_to_ns(msg.header.stamp), float(msg.vector.x)))
+        if self.params["lockstep"]:
+            self._process_pending()
+
+    def _on_sensor(self, msg) -> None:
+        t_ns = stamp_to_ns(msg.header.stamp)
+        if t_ns == self.last_stamp_ns:
+            self.pub.publish(self._msg)  # a re-sent sample (start-up): re-send the same command
+            return
+        if t_ns < self.last_stamp_ns or any(t == t_ns for t, _ in self.pending):
+            return
+        y = np.asarray(msg.position, float)
+        if y.size != self.law.n_sensors or not np.all(np.isfinite(y)):
+            self.get_logger().warning(f"sensor sample {list(msg.position)!r} ignored", throttle_duration_sec=1.0)
+            return
+        self.watchdog.feed(time.perf_counter())
+        self.pending.append((t_ns, y))
+        self._process_pending()
+
+    def _airspeed_at(self, t_ns: int) -> float | None:
+        """Airspeed of the latest message stamped <= t (lockstep) or the latest one (real time)."""
+        if not self.airspeeds:
+            return None
+        if not self.params["lockstep"]:
+            return self.airspeeds[-1][1]
+        for stamp, v in reversed(self.airspeeds):
+            if stamp <= t_ns:
+                return v
+        return None
+
+    def _process_pending(self) -> None:
+        while self.pending:
+            t_ns, y = self.pending[0]
+            if self.params["lockstep"] and (not self.airspeeds or self.airspeeds[-1][0] < t_ns):
+                return  # wait for the airspeed at t
+            self.pending.popleft()
+            airspeed = self._airspeed_at(t_ns)
+            if airspeed is None:
+                u = np.zeros(self.law.n_actuators)
+            else:
+                u = self.law.update(t_ns, y, airspeed, self.params["enabled"])
+            self._publish(t_ns, u)
+            self.last_stamp_ns = t_ns
+            self.samples += 1
+
+    def _publish(self, t_ns: int, u: np.ndarray) -> None:
+        set_stamp(self._msg.header.stamp, t_ns)
+        self._msg.position = u.tolist()
+        self.pub.publish(self._msg)
+        self.last_command = u
+        self.max_abs_command_v = max(self.max_abs_command_v, float(np.max(np.abs(u), initial=0.0)))
+
+    def run(self) -> None:
+        next_diag = time.perf_counter()
+        while rclpy.ok():
+            self.executor_.spin_once(timeout_sec=0.01)
+            now = time.perf_counter()
+            expired = self.watchdog.check(now)
+            if expired:
+                if not self.watchdog_active:
+                    self.get_logger().warning(f"watchdog: no sensor data for {self.watchdog.timeout_s:g} s: "
+                                              "commanding 0 V")
+                self._publish(max(self.last_stamp_ns, 0), np.zeros(self.law.n_actuators))
+            self.watchdog_active = expired
+            if now >= next_diag:
+                next_diag = now + self.params["diagnostics_period_s"]
+                enabled = self.params["enabled"]
+                message = ("watchdog: no sensor data, 0 V" if expired else
+                           "closed loop" if enabled else "open loop (disabled)")
+                self.publish_status(WARN if expired else OK, message, {
+                    "enabled": enabled, "watchdog": expired, "watchdog_expirations": self.watchdog.expirations,
+                    "samples": self.samples, "saturated_samples": self.law.saturated_samples,
+                    "max_abs_unsaturated_v": self.law.max_abs_unsaturated_v,
+                    "voltage_limit_v": self.law.voltage_limit_v, "command_v": self.last_command.tolist(),
+                    "max_abs_command_v": self.max_abs_command_v,
+                    "observer_resets": self.law.resets, "pending": len(self.pending)},
+                    max(self.last_stamp_ns, 0))
+
+
+def main(args: list[str] | None = None) -> int:
+    return run_node(ControllerNode, "vscl-rig-controller", args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

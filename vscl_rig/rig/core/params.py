@@ -1,0 +1,220 @@
+"""Parameter specifications of the rig nodes and their validation (no ROS).
+
+Each node declares a list of :class:`ParamSpec`. The node shell declares them as ROS parameters,
+reads the values given by ``--params-file`` / ``-p`` and passes them to :func:`validate_params`,
+which returns the typed values or raises :class:`~vscl_rig.errors.ConfigError` with a message naming
+the parameter and the value. The same check runs in the run-time parameter callback; parameters that
+are not ``runtime`` are refused at run time. The defaults here are the ones documented in
+``config/nodes/*.yaml`` (a test checks that the files agree).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
+from typing import Any
+
+from vscl_rig.errors import ConfigError
+
+Check = Callable[[Any], str | None]
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    """One node parameter.
+
+    Attributes
+    ----------
+    name : str
+        Parameter name (with units in the name, e.g. ``rate_hz``).
+    default : bool, int, float or str
+        Default value; its Python type is the parameter's type (an int is accepted for a float).
+    description : str
+        One line for the documentation.
+    check : callable or None
+        ``check(value) -> None | str``: ``None`` if valid, else what is wrong ("must be > 0").
+    runtime : bool
+        True if the parameter may be changed while the node runs.
+    """
+
+    name: str
+    default: Any
+    description: str
+    check: Check | None = None
+    runtime: bool = False
+
+    @property
+    def type_name(self) -> str:
+        return {bool: "bool", int: "int", float: "float", str: "str"}[type(self.default)]
+
+
+def positive(value) -> str | None:
+    return None if value > 0 else "must be > 0"
+
+
+def non_negative(value) -> str | None:
+    return None if value >= 0 else "must be >= 0"
+
+
+def at_most(limit: float) -> Check:
+    def check(value) -> str | None:
+        if value <= 0:
+            return "must be > 0"
+        return None if value <= limit else f"must be <= {limit:g}"
+
+    return check
+
+
+def one_of(*choices: str) -> Check:
+    def check(value) -> str | None:
+        return None if value in choices else f"must be one of {', '.join(choices)}"
+
+    return check
+
+
+def mode_shape(value: str) -> str | None:
+    """``flutter`` (critical eigenvector), ``none`` or ``modeN`` (N >= 1)."""
+    if value in ("flutter", "none"):
+        return None
+    if value.startswith("mode") and value[4:].isdigit() and int(value[4:]) >= 1:
+        return None
+    return "must be 'flutter', 'none' or 'modeN' (N >= 1)"
+
+
+def coerce(spec: ParamSpec, value: Any, node_name: str) -> Any:
+    """Convert a ROS parameter value to the spec's type; raise ConfigError naming the parameter."""
+    want = type(spec.default)
+    where = f"parameter {node_name}.{spec.name}"
+    if want is bool:
+        if isinstance(value, bool):
+            return value
+    elif want is int:
+        if isinstance(value, int) and not isinstance(value, bool):
+            return value
+    elif want is float:
+        if isinstance(value, (int, float)) and not isinstance(value, bool):
+            value = float(value)
+            if not math.isfinite(value):
+                raise ConfigError(f"{where}={value!r}: must be a finite number")
+            return value
+    elif want is str:
+        if isinstance(value, str):
+            return value
+    raise ConfigError(f"{where}={value!r}: expected a {spec.type_name}, got {type(value).__name__}")
+
+
+def validate_value(spec: ParamSpec, value: Any, node_name: str) -> Any:
+    """Coerce and check one value; return it typed or raise ConfigError."""
+    typed = coerce(spec, value, node_name)
+    if spec.check is not None:
+        problem = spec.check(typed)
+        if problem:
+            raise ConfigError(f"parameter {node_name}.{spec.name}={typed!r}: {problem}")
+    return typed
+
+
+def validate_params(specs: Iterable[ParamSpec], values: dict[str, Any], node_name: str) -> dict[str, Any]:
+    """Validate every parameter (missing ones take the default); return name -> typed value."""
+    out = {}
+    for spec in specs:
+        out[spec.name] = validate_value(spec, values.get(spec.name, spec.default), node_name)
+    return out
+
+
+def check_runtime_change(specs: Iterable[ParamSpec], name: str, value: Any, node_name: str) -> Any:
+    """Validate a run-time change of one parameter; raise ConfigError if refused."""
+    by_name = {s.name: s for s in specs}
+    if name not in by_name:
+        return value  # ROS-owned parameters such as use_sim_time
+    spec = by_name[name]
+    if not spec.runtime:
+        raise ConfigError(f"parameter {node_name}.{name} cannot be changed at run time (restart the node)")
+    return validate_value(spec, value, node_name)
+
+
+# ---------------------------------------------------------------------------------------------------
+# The parameters of each node. Defaults = config/nodes/<node>.yaml.
+
+PLANT_PARAMS = [
+    ParamSpec("model_file", "", "plant model file (.npz from `vscl-rig build`); required"),
+    ParamSpec("rate_hz", 1000.0, "integration step rate (simulation time), Hz", at_most(20000.0)),
+    ParamSpec("clock_rate_hz", 100.0, "/clock publication rate in simulation time (0 = every step)",
+              non_negative),
+    ParamSpec("real_time_factor", 1.0, "simulated seconds per wall second in real-time mode",
+              at_most(100.0)),
+    ParamSpec("lockstep", False, "wait for the controller's command and the tunnel's airspeed each step"),
+    ParamSpec("lockstep_timeout_s", 1.0, "lockstep: wall time to wait for a command/airspeed "
+              "before treating it as stale", positive),
+    ParamSpec("startup_timeout_s", 60.0, "lockstep: wall time to wait for the first command", positive),
+    ParamSpec("command_timeout_s", 0.05, "real-time: a command older than this (wall s) is stale and "
+              "the actuator voltage goes to zero", positive, runtime=True),
+    ParamSpec("airspeed_quantum_m_s", 0.01, "airspeed resolution of the cached discretisations "
+              "(0 = exact: rediscretise whenever V changes)", non_negative),
+    ParamSpec("initial_disturbance_m", 0.001, "initial tip displacement of the disturbance shape, m"),
+    ParamSpec("initial_disturbance_shape", "flutter", "'flutter' (critical eigenvector at the "
+              "flutter speed), 'modeN' or 'none'", mode_shape),
+    ParamSpec("tip_force_noise_rms_n", 1.0, "white tip-force disturbance, rms N per step",
+              non_negative, runtime=True),
+    ParamSpec("noise_seed", 1, "seed of the tip-force noise (numpy default_rng)"),
+    ParamSpec("divergence_limit_m", 1.0, "tip displacement treated as divergence (state frozen, "
+              "rig trips)", positive),
+    ParamSpec("diagnostics_period_s", 0.2, "wall time between /diagnostics messages", positive),
+]
+
+SENSOR_PARAMS = [
+    ParamSpec("model_file", "", "plant model file (sensor matrix Cs); required"),
+    ParamSpec("sample_rate_hz", 0.0, "sample rate in simulation time, Hz (0 = every plant step; "
+              "lockstep needs 0)", non_negative),
+    ParamSpec("noise_rms_v", 0.001, "white measurement noise, rms V", non_negative, runtime=True),
+    ParamSpec("noise_seed", 2, "seed of the measurement noise (numpy default_rng)"),
+    ParamSpec("adc_lsb_v", 0.0003, "ADC resolution (one least significant bit), V (0 = none)",
+              non_negative),
+    ParamSpec("adc_range_v", 10.0, "ADC input range +/-, V (clipped)", positive),
+    ParamSpec("lockstep", False, "lockstep graph (sample every plant step)"),
+]
+
+CONTROLLER_PARAMS = [
+    ParamSpec("model_file", "", "plant model file (controller schedule); required"),
+    ParamSpec("enabled", True, "closed loop when true; false commands 0 V (observer keeps running)",
+              runtime=True),
+    ParamSpec("voltage_limit_v", 1000.0, "actuator saturation +/-, V", positive, runtime=True),
+    ParamSpec("watchdog_timeout_s", 0.1, "wall time without sensor data after which 0 V is commanded",
+              positive, runtime=True),
+    ParamSpec("airspeed_quantum_m_s", 0.01, "airspeed resolution of the cached observer "
+              "discretisations (0 = exact)", non_negative),
+    ParamSpec("lockstep", False, "process sample t only once the airspeed at t is known"),
+    ParamSpec("diagnostics_period_s", 0.2, "wall time between /diagnostics messages", positive),
+]
+
+TUNNEL_PARAMS = [
+    ParamSpec("profile_file", "", "ramp profile YAML (config/profiles/); empty = set-point mode"),
+    ParamSpec("initial_airspeed_m_s", 0.0, "airspeed before a set-point arrives (set-point mode)",
+              non_negative),
+    ParamSpec("setpoint_rate_m_s2", 2.0, "rate limit towards a commanded set-point, m/s^2",
+              positive, runtime=True),
+    ParamSpec("max_airspeed_m_s", 400.0, "set-points above this are clamped (and reported)",
+              positive, runtime=True),
+    ParamSpec("trip_amplitude_m", 0.01, "safety trip when |tip displacement| exceeds this, m",
+              positive, runtime=True),
+    ParamSpec("trip_ramp_rate_m_s2", 20.0, "ramp-down rate after a trip, m/s^2", positive, runtime=True),
+    ParamSpec("safe_airspeed_m_s", 100.0, "airspeed the tunnel ramps down to after a trip",
+              non_negative, runtime=True),
+    ParamSpec("rate_hz", 100.0, "airspeed publication rate in simulation time (real-time mode; "
+              "lockstep publishes every step)", positive),
+    ParamSpec("amplitude_window_s", 0.1, "window of the reported tip amplitude (max |w|), s", positive),
+    ParamSpec("lockstep", False, "publish the airspeed for every plant step"),
+    ParamSpec("diagnostics_period_s", 0.2, "wall time between /diagnostics messages", positive),
+]
+
+NODE_PARAMS = {"plant": PLANT_PARAMS, "sensor": SENSOR_PARAMS, "controller": CONTROLLER_PARAMS,
+               "tunnel": TUNNEL_PARAMS}
+
+
+def param_table_markdown(node: str) -> str:
+    """Markdown table of one node's parameters (for docs/rig.md)."""
+    lines = ["| parameter | type | default | run time | meaning |", "|---|---|---|---|---|"]
+    for s in NODE_PARAMS[node]:
+        lines.append(f"| `{s.name}` | {s.type_name} | `{s.default!r}` | {'yes' if s.runtime else 'no'} "
+                     f"| {s.description} |")
+    return "\n".join(lines)

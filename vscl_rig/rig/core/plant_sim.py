@@ -1,0 +1,276 @@
+"""The plant stepper: exact zero-order-hold integration of the aeroelastic model (no ROS).
+
+One step of length ``dt`` at airspeed V with the inputs held (SPEC 6, 7)::
+
+    x[k+1] = Ad(V) x[k] + Bd(V) [v[k]; F[k]],   (Ad, Bd) = zoh(A(V), B, dt)
+
+with v the actuator voltages (held from the last command) and F the tip force (held external force
+plus seeded white noise, ``F[k] = F_ext + rms * z[k]``, ``z = default_rng(seed).standard_normal()``
+drawn once per step). The discretisations are cached per airspeed quantised to
+``airspeed_quantum_m_s`` (0 = exact). Airspeeds outside the model's range are clamped and counted
+(never extrapolated); a non-finite or diverging state (|tip| over ``divergence_limit_m``) is never
+stored: the state freezes at the last good value and ``diverged`` latches.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import OrderedDict
+from dataclasses import dataclass
+
+import numpy as np
+
+from vscl_rig.errors import ModelError
+from vscl_rig.model.plant import PlantModel
+
+
+@dataclass
+class AirspeedReport:
+    """What the plant did with a requested airspeed."""
+
+    requested_m_s: float
+    applied_m_s: float
+    clamped: bool
+
+
+class PlantSimulator:
+    """Fixed-step exact-ZOH integrator of a :class:`PlantModel`.
+
+    Parameters
+    ----------
+    model : PlantModel
+    rate_hz : float
+        Step rate; the step is ``dt_ns = round(1e9 / rate_hz)`` ns exactly (simulation time is
+        ``step_index * dt_ns``: no accumulated rounding).
+    airspeed_quantum_m_s : float
+        Resolution of the discretisation cache (0: exact, rediscretise for every new V).
+    divergence_limit_m : float
+        |tip displacement| above which the state is considered diverged.
+    tip_force_noise_rms_n : float
+        rms of the white tip-force disturbance, N (per step, held over the step).
+    noise_seed : int
+        Seed of the disturbance generator.
+    cache_size : int
+        Number of cached (Ad, Bd) pairs (least recently used are dropped).
+    """
+
+    def __init__(self, model: PlantModel, rate_hz: float, airspeed_quantum_m_s: float = 0.01,
+                 divergence_limit_m: float = 1.0, tip_force_noise_rms_n: float = 0.0,
+                 noise_seed: int = 1, cache_size: int = 4096):
+        if not rate_hz > 0:
+            raise ModelError(f"rate_hz={rate_hz!r}: must be > 0")
+        self.model = model
+        self.dt_ns = int(round(1e9 / rate_hz))
+        self.dt_s = self.dt_ns * 1e-9
+        self.airspeed_quantum_m_s = float(airspeed_quantum_m_s)
+        self.divergence_limit_m = float(divergence_limit_m)
+        self.tip_force_noise_rms_n = float(tip_force_noise_rms_n)
+        self._rng = np.random.default_rng(noise_seed)
+        self._cache: OrderedDict[float, tuple[np.ndarray, np.ndarray]] = OrderedDict()
+        self._cache_size = cache_size
+        self._C = model.output_matrix()
+        self._B = model.input_matrix()
+        self.x = np.zeros(model.n_states)
+        self.step_index = 0
+        self.actuator_v = np.zeros(model.n_actuators)
+        self.tip_force_n = 0.0
+        self._pending_impulse_n_s = 0.0
+        lo, hi = model.airspeed_range_m_s
+        self.airspeed_m_s = float(lo)
+        self.diverged = False
+        self.divergence_reason = ""
+        self.clamp_count = 0
+        self.last_airspeed_report = AirspeedReport(float(lo), float(lo), False)
+        self.max_abs_tip_m = 0.0
+        self.discretisations = 0
+
+    # ------------------------------------------------------------------ time and outputs
+    @property
+    def time_ns(self) -> int:
+        return self.step_index * self.dt_ns
+
+    @property
+    def q(self) -> np.ndarray:
+        return self.x[: self.model.n_modes]
+
+    @property
+    def dq(self) -> np.ndarray:
+        n = self.model.n_modes
+        return self.x[n : 2 * n]
+
+    @property
+    def tip_displacement_m(self) -> float:
+        return float(self._C[0] @ self.x)
+
+    # ------------------------------------------------------------------ inputs
+    def set_airspeed(self, airspeed_m_s: float) -> AirspeedReport:
+        """Set the airspeed for the following steps: clamped into the model's range, reported.
+
+        A non-finite request is refused (the previous airspeed is kept) and reported as clamped.
+        """
+        lo, hi = self.model.airspeed_range_m_s
+        requested = float(airspeed_m_s)
+        if not math.isfinite(requested):
+            applied = self.airspeed_m_s
+        else:
+            applied = min(max(requested, lo), hi)
+        clamped = applied != requested
+        if clamped:
+            self.clamp_count += 1
+        self.airspeed_m_s = applied
+        self.last_airspeed_report = AirspeedReport(requested, applied, clamped)
+        return self.last_airspeed_report
+
+    def set_actuator_voltages(self, voltages_v: np.ndarray) -> None:
+        v = np.asarray(voltages_v, float).reshape(-1)
+        if v.size != self.model.n_actuators:
+            raise ModelError(f"actuator command has {v.size} voltages, the model has "
+                             f"{self.model.n_actuators} actuators")
+        if not np.all(np.isfinite(v)):
+            raise ModelError(f"actuator command {v.tolist()!r} is not finite")
+        self.actuator_v = v
+
+    def apply_impulse(self, impulse_n_s: float) -> None:
+        """Queue a tip impulse (N s): a velocity jump B_tip * J before the next step."""
+        if math.isfinite(impulse_n_s):
+            self._pending_impulse_n_s += float(impulse_n_s)
+
+    def set_initial_state(self, x0: np.ndarray) -> None:
+        x0 = np.asarray(x0, float)
+        if x0.shape != self.x.shape or not np.all(np.isfinite(x0)):
+            raise ModelError(f"initial state must be {self.x.shape} and finite")
+        self.x = x0.copy()
+        self.max_abs_tip_m = abs(self.tip_displacement_m)
+
+    # ------------------------------------------------------------------ stepping
+    def quantised_airspeed(self, airspeed_m_s: float) -> float:
+        """The airspeed actually used for the discretisation (quantised, kept inside the range)."""
+        if self.airspeed_quantum_m_s <= 0:
+            return airspeed_m_s
+        lo, hi = self.model.airspeed_range_m_s
+        v = round(airspeed_m_s / self.airspeed_quantum_m_s) * self.airspeed_quantum_m_s
+        return min(max(v, lo), hi)
+
+    def discretisation(self, airspeed_m_s: float) -> tuple[np.ndarray, np.ndarray]:
+        """Cached exact ZOH ``(Ad, Bd)`` at the quantised airspeed."""
+        v = self.quantised_airspeed(airspeed_m_s)
+        hit = self._cache.get(v)
+        if hit is not None:
+            self._cache.move_to_end(v)
+            return hit
+        pair = self.model.discrete(v, self.dt_s)  # SPEC 7: exact discretisation, fixed step
+        self.discretisations += 1
+        self._cache[v] = pair
+        if len(self._cache) > self._cache_size:
+            self._cache.popitem(last=False)
+        return pair
+
+    def step(self) -> None:
+        """Advance one step with the held inputs (a diverged plant only advances time)."""
+        z = self._rng.standard_normal()  # drawn every step: the sequence does not depend on rms
+        self.step_index += 1
+        if self.diverged:
+            return
+        Ad, Bd = self.discretisation(self.airspeed_m_s)
+        x = self.x
+        if self._pending_impulse_n_s:
+            x = x + self._B[:, -1] * self._pending_impulse_n_s
+            self._pending_impulse_n_s = 0.0
+        force_n = self.tip_force_n + self.tip_force_noise_rms_n * z
+        u = np.concatenate([self.actuator_v, [force_n]])
+        x_new = Ad @ x + Bd @ u
+        tip = float(self._C[0] @ x_new)
+        if not np.all(np.isfinite(x_new)):
+            self._diverge(f"non-finite state at t={self.time_ns * 1e-9:.6f} s")
+        elif abs(tip) > self.divergence_limit_m:
+            self._diverge(f"|tip displacement| {abs(tip):.3g} m > divergence_limit_m "
+                          f"{self.divergence_limit_m:g} at t={self.time_ns * 1e-9:.6f} s")
+        else:
+            self.x = x_new
+            self.max_abs_tip_m = max(self.max_abs_tip_m, abs(tip))
+
+    def _diverge(self, reason: str) -> None:
+        self.diverged = True
+        self.divergence_reason = reason
+
+
+class HeldCommand:
+    """The last actuator command with a staleness timeout (the plant-side watchdog).
+
+    Parameters
+    ----------
+    n_actuators : int
+    timeout_s : float
+        A command older than this is stale: :meth:`value` returns zeros.
+    """
+
+    def __init__(self, n_actuators: int, timeout_s: float):
+        self.timeout_s = float(timeout_s)
+        self._value = np.zeros(n_actuators)
+        self._received_s: float | None = None
+        self.stamp_ns: int | None = None
+        self.stale_events = 0
+        self._was_stale = True
+
+    def update(self, voltages_v: np.ndarray, now_s: float, stamp_ns: int | None = None) -> None:
+        self._value = np.asarray(voltages_v, float).reshape(-1)
+        self._received_s = now_s
+        self.stamp_ns = stamp_ns
+
+    @property
+    def latest_v(self) -> np.ndarray:
+        """The last received voltages, whether stale or not."""
+        return self._value
+
+    def is_stale(self, now_s: float) -> bool:
+        return self._received_s is None or now_s - self._received_s > self.timeout_s
+
+    def value(self, now_s: float) -> tuple[np.ndarray, bool]:
+        """(voltages, stale): zeros when no fresh command; counts transitions to stale."""
+        stale = self.is_stale(now_s)
+        if stale and not self._was_stale:
+            self.stale_events += 1
+        self._was_stale = stale
+        return (np.zeros_like(self._value) if stale else self._value), stale
+
+
+def critical_mode_state(model: PlantModel, airspeed_m_s: float) -> np.ndarray:
+    """Real state vector of the least-stable eigenvector of A(V), scaled to unit tip displacement."""
+    eigvals, eigvecs = np.linalg.eig(model.state_matrix(airspeed_m_s))
+    oscillatory = np.abs(eigvals.imag) > 1e-9
+    candidates = np.where(oscillatory)[0] if oscillatory.any() else np.arange(eigvals.size)
+    i = candidates[np.argmax(eigvals[candidates].real)]
+    v = eigvecs[:, i]
+    tip = model.output_matrix()[0] @ v
+    if abs(tip) < 1e-300:
+        raise ModelError(f"the critical mode at {airspeed_m_s:g} m/s has no tip displacement")
+    v = v * (abs(tip) / tip)  # phase so that the tip component is real and positive
+    x = v.real
+    return x / (model.output_matrix()[0] @ x)
+
+
+def initial_state(model: PlantModel, shape: str, tip_displacement_m: float) -> np.ndarray:
+    """Initial disturbance: ``shape`` 'flutter', 'modeN' or 'none', scaled to a tip displacement.
+
+    'flutter' uses the least-stable eigenvector of A at the model's flutter speed (or at the top of
+    the airspeed range if the model has none); 'modeN' displaces modal coordinate N only.
+    """
+    x = np.zeros(model.n_states)
+    if shape == "none" or tip_displacement_m == 0:
+        return x
+    if shape == "flutter":
+        lo, hi = model.airspeed_range_m_s
+        v_ref = model.flutter_speed_m_s
+        if v_ref is None or not lo <= v_ref <= hi:
+            v_ref = hi
+        return tip_displacement_m * critical_mode_state(model, v_ref)
+    if shape.startswith("mode"):
+        i = int(shape[4:]) - 1
+        if not 0 <= i < model.n_modes:
+            raise ModelError(f"initial_disturbance_shape={shape!r}: the model has {model.n_modes} modes")
+        phi = model.tip_displacement_row[i]
+        if phi == 0:
+            raise ModelError(f"initial_disturbance_shape={shape!r}: mode {i + 1} has no tip displacement")
+        x[i] = tip_displacement_m / phi
+        return x
+    raise ModelError(f"initial_disturbance_shape={shape!r}: must be 'flutter', 'modeN' or 'none'")

@@ -1,0 +1,364 @@
+"""The graph launcher behind ``vscl-rig up``: one process per node, live progress, clean stop.
+
+Each node runs as its own process (``vscl-rig-<node>`` or ``python -m vscl_rig.rig.<node>_node``)
+with its parameter file ``config/nodes/<node>.yaml`` and ``-p <node>:name:=value`` overrides. The
+launcher watches ``/diagnostics`` with a small rclpy node of its own (it does not subscribe to the
+1 kHz streams), prints progress on stderr and ends the run when
+
+- the tunnel reports ``profile_complete`` (the profile ended, or it tripped and reached the safe
+  airspeed) -> exit code 0;
+- a node process dies -> the others are stopped, exit code 3;
+- Ctrl-C / SIGTERM -> exit code 130; the wall-clock ``timeout_s`` -> exit code 4.
+
+Children are stopped with SIGINT, then SIGTERM, then SIGKILL (ros2_notes: SIGTERM alone can leave a
+node stuck), and get SIGTERM if the launcher itself dies (Linux PR_SET_PDEATHSIG).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import importlib.util
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from vscl_rig.errors import InputError
+from vscl_rig.model.modelfile import load_plant_model
+
+NODES = ("plant", "sensor", "controller", "tunnel")
+EXIT_OK, EXIT_NODE_DIED, EXIT_TIMEOUT, EXIT_INTERRUPTED = 0, 3, 4, 130
+
+
+def config_dir() -> Path:
+    """The ``config/`` directory: next to the package (source/editable) or ``share/vscl_rig/config``."""
+    candidates = [Path(__file__).resolve().parents[2] / "config",
+                  Path(sys.prefix) / "share" / "vscl_rig" / "config"]
+    for prefix in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep):
+        if prefix:
+            candidates.append(Path(prefix) / "share" / "vscl_rig" / "config")
+    for c in candidates:
+        if (c / "nodes").is_dir():
+            return c
+    raise InputError(f"cannot find the vscl_rig config directory (looked in {[str(c) for c in candidates]})")
+
+
+def node_command(name: str) -> list[str]:
+    """How to start a node: its console script next to this Python, on PATH, or ``python -m``."""
+    exe = f"vscl-rig-{name}"
+    local = Path(sys.executable).parent / exe
+    if local.is_file() and os.access(local, os.X_OK):
+        return [str(local)]
+    found = shutil.which(exe)
+    if found:
+        return [found]
+    return [sys.executable, "-m", f"vscl_rig.rig.{name}_node"]
+
+
+def recorder_command() -> list[str] | None:
+    """The recorder executable if it is installed (written under another issue), else None."""
+    if importlib.util.find_spec("vscl_rig.rig.recorder_node") is None:
+        return None
+    return node_command("recorder")
+
+
+def format_param(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        return repr(value)
+    return str(value)
+
+
+def _set_pdeathsig() -> None:  # runs in the child between fork and exec
+    try:
+        ctypes.CDLL(None).prctl(1, signal.SIGTERM, 0, 0, 0)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
+
+
+@dataclass
+class LaunchOptions:
+    """What ``vscl-rig up`` runs.
+
+    Attributes
+    ----------
+    model_file : str
+        Plant model file.
+    profile_file : str or None
+        Tunnel ramp profile (None: set-point mode, airspeed from /tunnel/airspeed_setpoint).
+    open_loop, lockstep : bool
+    record_bag : str or None
+        Bag directory to record into (needs the recorder node).
+    overrides : dict
+        ``{node: {param: value}}`` given to the nodes as ``-p node:param:=value``.
+    timeout_s : float or None
+        Wall-clock limit of the run.
+    log_dir : str or None
+        Where the nodes' stdout/stderr go (a temporary directory if None).
+    """
+
+    model_file: str
+    profile_file: str | None = None
+    open_loop: bool = False
+    lockstep: bool = False
+    record_bag: str | None = None
+    overrides: dict[str, dict[str, Any]] = field(default_factory=dict)
+    timeout_s: float | None = None
+    log_dir: str | None = None
+    quiet: bool = False
+
+
+class _Monitor:
+    """rclpy node of the launcher: the last /diagnostics status of every node."""
+
+    def __init__(self):
+        import rclpy
+        from rclpy.signals import SignalHandlerOptions
+
+        from vscl_rig.rig import topics
+
+        self._rclpy = rclpy
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, signal_handler_options=SignalHandlerOptions.NO)
+        self.node = rclpy.create_node("vscl_rig_launcher", context=self.context)
+        self.status: dict[str, dict[str, str]] = {}
+        self.messages: dict[str, str] = {}
+        self.received: dict[str, float] = {}
+        topics.create_subscription(self.node, "/diagnostics", self._on_diagnostics)
+        from rclpy.executors import SingleThreadedExecutor
+
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+
+    def _on_diagnostics(self, msg) -> None:
+        for s in msg.status:
+            if s.name.startswith("vscl_rig/"):
+                name = s.name.split("/", 1)[1]
+                self.status[name] = {kv.key: kv.value for kv in s.values}
+                self.messages[name] = s.message
+                self.received[name] = time.monotonic()
+
+    def spin(self, duration_s: float) -> None:
+        end = time.monotonic() + duration_s
+        while True:
+            remaining = end - time.monotonic()
+            if remaining <= 0:
+                return
+            self.executor.spin_once(timeout_sec=min(remaining, 0.05))
+
+    def close(self) -> None:
+        self.executor.shutdown(timeout_sec=0.5)
+        self.node.destroy_node()
+        self._rclpy.try_shutdown(context=self.context)
+
+
+def _float(values: dict[str, str], key: str) -> float | None:
+    try:
+        v = float(values[key])
+    except (KeyError, ValueError):
+        return None
+    return v if v == v else None  # NaN -> None
+
+
+class RigLauncher:
+    """Start, watch and stop the rig graph (see the module docstring)."""
+
+    def __init__(self, options: LaunchOptions):
+        self.options = options
+        self.model_file = str(Path(options.model_file).resolve())
+        self.model = load_plant_model(self.model_file)  # fail early on a bad file
+        if options.profile_file is not None and not Path(options.profile_file).is_file():
+            raise InputError(f"--profile {options.profile_file!r}: no such file")
+        unknown = set(options.overrides) - set(NODES) - {"recorder"}
+        if unknown:
+            raise InputError(f"--param: unknown node(s) {sorted(unknown)} (nodes: {', '.join(NODES)})")
+        self.recorder = None
+        if options.record_bag:
+            self.recorder = recorder_command()
+            if self.recorder is None:
+                raise InputError(f"--record {options.record_bag!r}: the recorder node "
+                                 "(vscl_rig.rig.recorder_node) is not installed")
+        self.config = config_dir()
+        self.log_dir = Path(options.log_dir or tempfile.mkdtemp(prefix="vscl_rig_up_"))
+        self.log_dir.mkdir(parents=True, exist_ok=True)
+        self.processes: dict[str, subprocess.Popen] = {}
+        self._logs: dict[str, Any] = {}
+
+    # ------------------------------------------------------------------ commands
+    def node_parameters(self, name: str) -> dict[str, Any]:
+        o = self.options
+        params: dict[str, Any] = {}
+        if name in ("plant", "sensor", "controller"):
+            params["model_file"] = self.model_file
+        if name in NODES and o.lockstep:
+            params["lockstep"] = True
+        if name == "sensor" and o.lockstep:
+            params["sample_rate_hz"] = 0.0
+        if name == "controller":
+            params["enabled"] = not o.open_loop
+        if name == "tunnel":
+            if o.profile_file:
+                params["profile_file"] = str(Path(o.profile_file).resolve())
+            lo = self.model.airspeed_range_m_s[0]
+            params["safe_airspeed_m_s"] = max(float(lo), 100.0)
+        if name == "recorder":
+            params["output"] = str(Path(o.record_bag).resolve())
+        params.update(o.overrides.get(name, {}))
+        return params
+
+    def command(self, name: str) -> list[str]:
+        exe = self.recorder if name == "recorder" else node_command(name)
+        cmd = list(exe) + ["--ros-args"]
+        params_file = self.config / "nodes" / f"{name}.yaml"
+        if params_file.is_file():
+            cmd += ["--params-file", str(params_file)]
+        for key, value in self.node_parameters(name).items():
+            cmd += ["-p", f"{name}:{key}:={format_param(value)}"]
+        return cmd
+
+    # ------------------------------------------------------------------ processes
+    def start(self) -> None:
+        names = list(NODES) + (["recorder"] if self.recorder else [])
+        if self.recorder:
+            names = ["recorder"] + list(NODES)  # the recorder first: it must not miss the start
+        for name in names:
+            log = open(self.log_dir / f"{name}.log", "wb")  # noqa: SIM115 - closed in stop()
+            self._logs[name] = log
+            self.processes[name] = subprocess.Popen(
+                self.command(name), stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                start_new_session=True, preexec_fn=_set_pdeathsig)
+
+    def dead_nodes(self) -> dict[str, int]:
+        return {n: p.returncode for n, p in self.processes.items() if p.poll() is not None}
+
+    def stop(self, sigint_wait_s: float = 8.0, sigterm_wait_s: float = 3.0) -> dict[str, int]:
+        """SIGINT all, wait, SIGTERM the rest, wait, SIGKILL; return the exit codes."""
+        for sig, wait_s in ((signal.SIGINT, sigint_wait_s), (signal.SIGTERM, sigterm_wait_s),
+                            (signal.SIGKILL, 5.0)):
+            alive = [p for p in self.processes.values() if p.poll() is None]
+            if not alive:
+                break
+            for p in alive:
+                try:
+                    p.send_signal(sig)
+                except ProcessLookupError:
+                    pass
+            end = time.monotonic() + wait_s
+            for p in alive:
+                try:
+                    p.wait(timeout=max(0.0, end - time.monotonic()))
+                except subprocess.TimeoutExpired:
+                    pass
+        for log in self._logs.values():
+            log.close()
+        return {n: p.returncode for n, p in self.processes.items()}
+
+    def log_tail(self, name: str, lines: int = 15) -> str:
+        path = self.log_dir / f"{name}.log"
+        if not path.is_file():
+            return ""
+        return "\n".join(path.read_text(errors="replace").splitlines()[-lines:])
+
+    # ------------------------------------------------------------------ run
+    def _progress_line(self, monitor: _Monitor) -> str:
+        p, t, c = (monitor.status.get(n, {}) for n in ("plant", "tunnel", "controller"))
+        sim_t = _float(p, "sim_time_s") or 0.0
+        v = _float(t, "airspeed_m_s")
+        amp = _float(t, "tip_amplitude_m")
+        mx = _float(p, "max_abs_tip_m")
+        ctrl = monitor.messages.get("controller", "?")
+        parts = [f"t={sim_t:7.2f} s", f"V={v:7.2f} m/s" if v is not None else "V=   -   ",
+                 f"tip amp={amp * 1e3:7.3f} mm" if amp is not None else "tip amp=   -  ",
+                 f"(max {mx * 1e3:.3f} mm)" if mx is not None else "",
+                 f"tunnel={t.get('state', '-')}", f"controller={ctrl}",
+                 f"steps={p.get('steps', '-')} overruns={p.get('overruns', '-')}"]
+        if c.get("saturated_samples", "0") not in ("0", ""):
+            parts.append(f"saturated={c['saturated_samples']}")
+        return "  ".join(x for x in parts if x)
+
+    def run(self) -> tuple[int, dict[str, Any]]:
+        """Start the graph, wait for the end of the run, stop it; return (exit code, result)."""
+        o = self.options
+        monitor = _Monitor()
+        code, reason = EXIT_OK, "profile_complete"
+        died: dict[str, int] = {}
+        t_start = time.monotonic()
+        tty = sys.stderr.isatty()
+        last_progress = 0.0
+        try:
+            self.start()
+            complete_at = None
+            while True:
+                monitor.spin(0.1)
+                died = self.dead_nodes()
+                if died:
+                    code, reason = EXIT_NODE_DIED, "node_died"
+                    break
+                now = time.monotonic()
+                tunnel = monitor.status.get("tunnel", {})
+                if complete_at is None and tunnel.get("profile_complete") == "true":
+                    complete_at = now
+                if complete_at is not None and (monitor.received.get("plant", 0) > complete_at + 0.05
+                                                or now - complete_at > 3.0):
+                    break  # a plant status from after the end, for the final numbers
+                if o.timeout_s is not None and now - t_start > o.timeout_s:
+                    code, reason = EXIT_TIMEOUT, "timeout"
+                    break
+                if not o.quiet and now - last_progress >= (0.5 if tty else 2.0):
+                    last_progress = now
+                    line = self._progress_line(monitor)
+                    print(("\r" + line) if tty else f"[vscl-rig up] {line}", end="" if tty else "\n",
+                          file=sys.stderr, flush=True)
+        except KeyboardInterrupt:
+            code, reason = EXIT_INTERRUPTED, "interrupted"
+        finally:
+            exit_codes = self.stop()
+            result = self._result(monitor, reason, exit_codes, time.monotonic() - t_start)
+            monitor.close()
+        if not o.quiet:
+            if tty:
+                print(file=sys.stderr)
+            for name in died:
+                print(f"[vscl-rig up] node {name} exited with code {died[name]}; last lines of "
+                      f"{self.log_dir / (name + '.log')}:\n{self.log_tail(name)}", file=sys.stderr)
+            print(f"[vscl-rig up] {reason}: tripped={result['tripped']} max V={result['max_airspeed_m_s']} "
+                  f"m/s, max tip={result['max_tip_amplitude_m']} m; logs in {self.log_dir}", file=sys.stderr)
+        return code, result
+
+    def _result(self, monitor: _Monitor, reason: str, exit_codes: dict[str, int], wall_s: float) -> dict:
+        p, t, c = (monitor.status.get(n, {}) for n in ("plant", "tunnel", "controller"))
+        max_tip = [v for v in (_float(p, "max_abs_tip_m"), _float(t, "max_abs_tip_m")) if v is not None]
+        steps = _float(p, "steps")
+        overruns = _float(p, "overruns")
+        return {
+            "tripped": t.get("tripped") == "true",
+            "trip_airspeed_m_s": _float(t, "trip_airspeed_m_s"),
+            "trip_time_s": _float(t, "trip_time_s"),
+            "trip_reason": t.get("trip_reason") or None,
+            "max_airspeed_m_s": _float(t, "max_airspeed_m_s"),
+            "max_tip_amplitude_m": max(max_tip) if max_tip else None,
+            "bag": str(Path(self.options.record_bag).resolve()) if self.options.record_bag else None,
+            "controller_enabled": (c.get("enabled") == "true") if c else not self.options.open_loop,
+            "steps": int(steps) if steps is not None else None,
+            "overruns": int(overruns) if overruns is not None else None,
+            "sim_time_s": _float(p, "sim_time_s"),
+            "wall_time_s": wall_s,
+            "lockstep": self.options.lockstep,
+            "diverged": p.get("diverged") == "true",
+            "stale_command_events": int(_float(p, "stale_events") or 0),
+            "airspeed_clamped_count": int(_float(p, "airspeed_clamped_count") or 0),
+            "max_abs_command_v": _float(c, "max_abs_command_v"),
+            "saturated_samples": int(_float(c, "saturated_samples") or 0),
+            "flutter_speed_m_s": self.model.flutter_speed_m_s,
+            "model_file": self.model_file,
+            "end_reason": reason,
+            "node_exit_codes": exit_codes,
+            "log_dir": str(self.log_dir),
+        }

@@ -1,0 +1,144 @@
+"""What the rig's rclpy nodes share: parameter declaration/validation, stamps, diagnostics, main().
+
+Nodes are thin shells (STYLE: the physics core knows nothing of ROS): they declare the parameters
+of :mod:`vscl_rig.rig.core.params`, validate them at start-up and in a parameter callback, call the
+core, and publish. Every node runs a ``spin_once`` loop on a ``SingleThreadedExecutor``
+(``EventsExecutor`` is broken in this rclpy build) and shuts down on SIGINT/SIGTERM/Ctrl-C.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from collections.abc import Callable
+from typing import Any
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+
+from vscl_rig.errors import ConfigError, VsclError
+from vscl_rig.rig.core.params import ParamSpec, check_runtime_change, validate_params
+
+NS_PER_S = 1_000_000_000
+
+
+def stamp_to_ns(stamp) -> int:
+    """``builtin_interfaces/Time`` -> integer nanoseconds."""
+    return int(stamp.sec) * NS_PER_S + int(stamp.nanosec)
+
+
+def set_stamp(stamp, t_ns: int) -> None:
+    """Write integer nanoseconds into a ``builtin_interfaces/Time`` in place."""
+    stamp.sec, stamp.nanosec = divmod(int(t_ns), NS_PER_S)
+
+
+class RigNode(Node):
+    """Base of the rig nodes: validated parameters and run-time parameter checks.
+
+    Parameters
+    ----------
+    name : str
+        Node name (``plant``, ``sensor``, ...).
+    specs : list of ParamSpec
+        The node's parameters.
+    """
+
+    def __init__(self, name: str, specs: list[ParamSpec]):
+        super().__init__(name)
+        self.specs = specs
+        values = {}
+        for spec in specs:
+            descriptor = ParameterDescriptor(description=spec.description, dynamic_typing=True,
+                                             read_only=False)
+            values[spec.name] = self.declare_parameter(spec.name, spec.default, descriptor).value
+        self.params: dict[str, Any] = validate_params(specs, values, name)  # raises ConfigError
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.executor_ = SingleThreadedExecutor(context=self.context)
+        self.executor_.add_node(self)
+        self.diagnostics_pub = None
+        self._wall_start = time.perf_counter()
+
+    def _on_set_parameters(self, parameters) -> SetParametersResult:
+        try:
+            typed = {p.name: check_runtime_change(self.specs, p.name, p.value, self.get_name())
+                     for p in parameters}
+        except ConfigError as exc:
+            self.get_logger().warning(f"rejected: {exc}")
+            return SetParametersResult(successful=False, reason=str(exc))
+        for name, value in typed.items():
+            if name in self.params:
+                self.params[name] = value
+                self.on_parameter_change(name, value)
+        return SetParametersResult(successful=True)
+
+    def on_parameter_change(self, name: str, value: Any) -> None:
+        """Apply an accepted run-time change (override in the node)."""
+
+    def spin_until(self, condition: Callable[[], bool], timeout_s: float, step_s: float = 0.01) -> bool:
+        """Spin until ``condition()`` or the timeout; return the condition."""
+        end = time.perf_counter() + timeout_s
+        while not condition():
+            if not rclpy.ok() or time.perf_counter() > end:
+                return condition()
+            self.executor_.spin_once(timeout_sec=step_s)
+        return True
+
+    def publish_status(self, level: int, message: str, values: dict[str, Any], stamp_ns: int) -> None:
+        """Publish one ``DiagnosticStatus`` named ``vscl_rig/<node>`` on /diagnostics."""
+        if self.diagnostics_pub is None:
+            return
+        status = DiagnosticStatus(level=bytes([level]), name=f"vscl_rig/{self.get_name()}",
+                                  message=message, hardware_id="vscl_rig")
+        status.values = [KeyValue(key=k, value=_format_value(v)) for k, v in values.items()]
+        array = DiagnosticArray()
+        set_stamp(array.header.stamp, stamp_ns)
+        array.status = [status]
+        self.diagnostics_pub.publish(array)
+
+    def close(self) -> None:
+        """Stop threads and release the node (override to stop threads first)."""
+        try:
+            self.executor_.remove_node(self)
+            self.executor_.shutdown(timeout_sec=0.5)
+        except Exception:  # noqa: BLE001 - shutting down anyway
+            pass
+        self.destroy_node()
+
+
+def _format_value(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        return repr(value)
+    return str(value)
+
+
+OK, WARN, ERROR = 0, 1, 2
+
+
+def run_node(node_factory: Callable[[], RigNode], prog: str, args: list[str] | None = None) -> int:
+    """Create the node, run its loop, and shut down cleanly; return the process exit code.
+
+    User errors (invalid parameters, bad model file) print one line and give exit code 2.
+    """
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = node_factory()
+        node.run()
+        return 0
+    except (KeyboardInterrupt, ExternalShutdownException):
+        return 0
+    except VsclError as exc:
+        print(f"{prog}: error: {exc}", file=sys.stderr, flush=True)
+        return 2
+    finally:
+        if node is not None:
+            try:
+                node.close()
+            except Exception as exc:  # noqa: BLE001 - report, still shut down
+                print(f"{prog}: error while closing: {exc}", file=sys.stderr)
+        rclpy.try_shutdown()

@@ -1,0 +1,351 @@
+"""Plant node (``vscl-rig-plant``, ``ros2 run vscl_rig plant``): integrates the aeroelastic model.
+
+Thin shell over :class:`vscl_rig.rig.core.plant_sim.PlantSimulator`. Two modes:
+
+- **real time** (default): a dedicated thread sleeps to absolute ``perf_counter_ns`` deadlines
+  (not an rclpy wall timer: those drift). After a stall the missed steps are counted as overruns
+  and integrated exactly with the held command, so simulation time stays locked to wall time. The
+  command that has arrived by the end of a step is applied over that step (the same as lockstep
+  when the loop latency is below one step); a command older than ``command_timeout_s`` is stale
+  and the actuator voltage is zero.
+- **lockstep** (``lockstep: true``): after publishing the state at t_k the plant waits for the
+  controller's command and the tunnel's airspeed stamped t_k, then steps. The result does not
+  depend on scheduling. If one does not come within ``lockstep_timeout_s`` the plant stops waiting
+  for it (command zero) until it comes back.
+
+Publishes /clock, /plant/state, /plant/tip_displacement every step, /diagnostics, and the latched
+/rig/config (JSON with the model file path and sha256).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import json
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import rclpy
+
+from vscl_rig.model.modelfile import file_sha256, load_plant_model
+from vscl_rig.rig import topics
+from vscl_rig.rig.core.params import PLANT_PARAMS
+from vscl_rig.rig.core.plant_sim import HeldCommand, PlantSimulator, initial_state
+from vscl_rig.rig.core.timing import DeadlineClock, TimingStats
+from vscl_rig.rig.node_common import ERROR, OK, WARN, RigNode, run_node, set_stamp, stamp_to_ns
+
+_LATENCY_RING = 4096
+
+
+def _set_timer_slack_ns(slack_ns: int) -> None:
+    """Reduce this thread's timer slack (default 50 us) so that sleeps wake on time (Linux)."""
+    try:
+        ctypes.CDLL(None, use_errno=True).prctl(29, ctypes.c_ulong(slack_ns), 0, 0, 0)  # PR_SET_TIMERSLACK
+    except (OSError, AttributeError):
+        pass
+
+
+class PlantNode(RigNode):
+    def __init__(self):
+        super().__init__("plant", PLANT_PARAMS)
+        p = self.params
+        if not p["model_file"]:
+            from vscl_rig.errors import ConfigError
+
+            raise ConfigError("parameter plant.model_file='': set it to a model file from `vscl-rig build`")
+        self.model_path = str(Path(p["model_file"]).resolve())
+        self.model = load_plant_model(self.model_path)
+        self.sim = PlantSimulator(self.model, p["rate_hz"], p["airspeed_quantum_m_s"],
+                                  p["divergence_limit_m"], p["tip_force_noise_rms_n"], p["noise_seed"])
+        self.sim.set_initial_state(initial_state(self.model, p["initial_disturbance_shape"],
+                                                 p["initial_disturbance_m"]))
+        self.lock = threading.Lock()
+        self.command = HeldCommand(self.model.n_actuators, p["command_timeout_s"])
+        self.command_stale = True
+        self.stats = TimingStats()
+        self._pub_wall_ns = np.zeros(_LATENCY_RING, dtype=np.int64)
+        self._pub_step = np.full(_LATENCY_RING, -1, dtype=np.int64)
+        self.airspeed_stamp_ns: int | None = None
+        self.requested_airspeed_m_s: float | None = None
+        self.first_airspeed = threading.Event()
+        self.stop_event = threading.Event()
+        self.thread: threading.Thread | None = None
+        self.waiting_for = ""
+
+        self.clock_pub = topics.create_publisher(self, "/clock")
+        self.state_pub = topics.create_publisher(self, "/plant/state")
+        self.tip_pub = topics.create_publisher(self, "/plant/tip_displacement")
+        self.diagnostics_pub = topics.create_publisher(self, "/diagnostics")
+        self.config_pub = topics.create_publisher(self, "/rig/config")
+        topics.create_subscription(self, "/controller/actuator_voltage", self._on_command)
+        topics.create_subscription(self, "/tunnel/airspeed", self._on_airspeed)
+        topics.create_subscription(self, "/plant/tip_force", self._on_tip_force)
+        topics.create_subscription(self, "/plant/tip_impulse", self._on_tip_impulse)
+
+        self._state_msg = topics.message_class("/plant/state")()
+        n = self.model.n_modes
+        self._state_msg.name = [f"mode{i + 1}" for i in range(n)]
+        self._tip_msg = topics.message_class("/plant/tip_displacement")()
+        self._tip_msg.point.x, self._tip_msg.point.y = (float(c) for c in self.model.tip_position_m[:2])
+        self._clock_msg = topics.message_class("/clock")()
+        clock_hz = p["clock_rate_hz"]
+        self._clock_every = 1 if clock_hz <= 0 else max(1, int(round(p["rate_hz"] / clock_hz)))
+        self._publish_config()
+        self.get_logger().info(
+            f"model {self.model_path} ({self.model.plate_name}, {n} modes, {self.model.n_lags} lags, "
+            f"flutter {self.model.flutter_speed_m_s} m/s); {'lockstep' if p['lockstep'] else 'real time'} "
+            f"at {p['rate_hz']:g} Hz")
+
+    # ------------------------------------------------------------------ subscriptions
+    def _on_command(self, msg) -> None:
+        now_ns = time.perf_counter_ns()
+        volts = np.asarray(msg.position, float)
+        if volts.size != self.model.n_actuators or not np.all(np.isfinite(volts)):
+            self.get_logger().warning(f"ignored actuator command {list(msg.position)!r} (expected "
+                                      f"{self.model.n_actuators} finite voltages)",
+                                      throttle_duration_sec=1.0)
+            return
+        stamp_ns = stamp_to_ns(msg.header.stamp)
+        with self.lock:
+            self.command.update(volts, now_ns * 1e-9, stamp_ns)
+        if self.sim.dt_ns:
+            step = stamp_ns // self.sim.dt_ns
+            slot = step % _LATENCY_RING
+            if self._pub_step[slot] == step:
+                self.stats.record_latency(now_ns - int(self._pub_wall_ns[slot]))
+                self._pub_step[slot] = -1  # count each step once
+
+    def _on_airspeed(self, msg) -> None:
+        with self.lock:
+            self.requested_airspeed_m_s = float(msg.vector.x)
+            self.airspeed_stamp_ns = stamp_to_ns(msg.header.stamp)
+        self.first_airspeed.set()
+
+    def _on_tip_force(self, msg) -> None:
+        force = float(msg.wrench.force.z)
+        if np.isfinite(force):
+            with self.lock:
+                self.sim.tip_force_n = force
+
+    def _on_tip_impulse(self, msg) -> None:
+        with self.lock:
+            self.sim.apply_impulse(float(msg.vector.z))
+
+    def on_parameter_change(self, name, value) -> None:
+        with self.lock:
+            if name == "tip_force_noise_rms_n":
+                self.sim.tip_force_noise_rms_n = value
+            elif name == "command_timeout_s":
+                self.command.timeout_s = value
+
+    # ------------------------------------------------------------------ publishing
+    def _publish_config(self) -> None:
+        lo, hi = self.model.airspeed_range_m_s
+        config = {
+            "model_file": self.model_path, "model_sha256": file_sha256(self.model_path),
+            "plate": self.model.plate_name, "plate_config_sha256": self.model.config_sha256,
+            "flutter_speed_m_s": self.model.flutter_speed_m_s, "airspeed_range_m_s": [lo, hi],
+            "n_modes": self.model.n_modes, "n_lags": self.model.n_lags,
+            "n_actuators": self.model.n_actuators, "n_sensors": self.model.n_sensors,
+            "voltage_limit_v": self.model.voltage_limit_v, "step_ns": self.sim.dt_ns,
+            "plant_parameters": self.params,
+        }
+        msg = topics.message_class("/rig/config")()
+        msg.data = json.dumps(config)
+        self.config_pub.publish(msg)
+
+    def _publish_step(self) -> None:
+        """Publish /plant/state, /plant/tip_displacement and /clock for the current step."""
+        t_ns = self.sim.time_ns
+        sm = self._state_msg
+        set_stamp(sm.header.stamp, t_ns)
+        sm.position = self.sim.q.tolist()
+        sm.velocity = self.sim.dq.tolist()
+        tm = self._tip_msg
+        tm.header.stamp = sm.header.stamp
+        tm.point.z = self.sim.tip_displacement_m
+        slot = self.sim.step_index % _LATENCY_RING
+        self._pub_wall_ns[slot] = time.perf_counter_ns()
+        self._pub_step[slot] = self.sim.step_index
+        self.state_pub.publish(sm)
+        self.tip_pub.publish(tm)
+        if self.sim.step_index % self._clock_every == 0:
+            self._clock_msg.clock = sm.header.stamp
+            self.clock_pub.publish(self._clock_msg)
+
+    def _apply_airspeed(self) -> None:
+        if self.requested_airspeed_m_s is not None:
+            report = self.sim.set_airspeed(self.requested_airspeed_m_s)
+            if report.clamped:
+                lo, hi = self.model.airspeed_range_m_s
+                self.get_logger().warning(
+                    f"airspeed {report.requested_m_s:g} m/s outside the model's range [{lo:g}, {hi:g}] "
+                    f"m/s: clamped to {report.applied_m_s:g} m/s", throttle_duration_sec=2.0)
+
+    def publish_diagnostics(self, wall_elapsed_s: float) -> None:
+        with self.lock:
+            sim = self.sim
+            report = sim.last_airspeed_report
+            values = {
+                "mode": "lockstep" if self.params["lockstep"] else "real_time",
+                "sim_time_s": sim.time_ns * 1e-9, "steps": sim.step_index,
+                "wall_time_s": wall_elapsed_s,
+                "achieved_rate_hz": sim.step_index / wall_elapsed_s if wall_elapsed_s > 0 else 0.0,
+                "airspeed_requested_m_s": report.requested_m_s, "airspeed_m_s": report.applied_m_s,
+                "airspeed_clamped": report.clamped, "airspeed_clamped_count": sim.clamp_count,
+                "tip_displacement_m": sim.tip_displacement_m, "max_abs_tip_m": sim.max_abs_tip_m,
+                "actuator_voltage_v": sim.actuator_v.tolist(), "command_stale": self.command_stale,
+                "stale_events": self.command.stale_events, "diverged": sim.diverged,
+                "divergence_reason": sim.divergence_reason, "discretisations": sim.discretisations,
+                "waiting_for": self.waiting_for,
+            }
+            values.update(self.stats.summary())
+            stamp_ns = sim.time_ns
+        if sim.diverged:
+            level, message = ERROR, f"diverged: {sim.divergence_reason}"
+        elif report.clamped:
+            level, message = WARN, (f"airspeed {report.requested_m_s:g} m/s clamped to "
+                                    f"{report.applied_m_s:g} m/s (model range)")
+        elif self.command_stale and sim.step_index > 0:
+            level, message = WARN, "actuator command stale: 0 V applied"
+        else:
+            level, message = OK, "running"
+        self.publish_status(level, message, values, stamp_ns)
+
+    # ------------------------------------------------------------------ loops
+    def run(self) -> None:
+        if self.params["lockstep"]:
+            self._run_lockstep()
+        else:
+            self._run_real_time()
+
+    def _diagnostics_due(self, state: dict) -> None:
+        now = time.perf_counter()
+        if now >= state["next"]:
+            state["next"] = now + self.params["diagnostics_period_s"]
+            self.publish_diagnostics(now - state["t0"])
+
+    def _run_real_time(self) -> None:
+        self.thread = threading.Thread(target=self._real_time_loop, name="plant-rt", daemon=True)
+        self.thread.start()
+        diag = {"next": time.perf_counter(), "t0": time.perf_counter()}
+        while rclpy.ok() and self.thread.is_alive():
+            self.executor_.spin_once(timeout_sec=0.02)
+            if not self.first_airspeed.is_set():
+                diag["t0"] = time.perf_counter()
+                self.waiting_for = "airspeed"
+            self._diagnostics_due(diag)
+
+    def _real_time_loop(self) -> None:
+        _set_timer_slack_ns(1)
+        while not self.first_airspeed.wait(0.05):
+            if self.stop_event.is_set():
+                return
+        self.waiting_for = ""
+        period_ns = int(round(self.sim.dt_ns / self.params["real_time_factor"]))
+        clock = DeadlineClock(period_ns, time.perf_counter_ns())
+        with self.lock:
+            self._apply_airspeed()
+            self._publish_step()
+        while not self.stop_event.is_set():
+            deadline = clock.next_deadline_ns()
+            remaining = deadline - time.perf_counter_ns()
+            if remaining > 0:
+                time.sleep(remaining * 1e-9)
+            now = time.perf_counter_ns()
+            due = clock.due_steps(now)
+            if due == 0:
+                continue
+            self.stats.record_wake(now, deadline, due)
+            with self.lock:
+                volts, self.command_stale = self.command.value(now * 1e-9)
+                self.sim.set_actuator_voltages(volts)
+                self._apply_airspeed()
+                for _ in range(due):  # missed steps are integrated exactly with the held inputs
+                    self.sim.step()
+                    self._publish_step()
+            clock.advance(due)
+
+    def _have_command(self, t_ns: int) -> bool:
+        return self.command.stamp_ns is not None and self.command.stamp_ns >= t_ns
+
+    def _have_airspeed(self, t_ns: int) -> bool:
+        return self.airspeed_stamp_ns is not None and self.airspeed_stamp_ns >= t_ns
+
+    def _lockstep_wait(self, t_ns: int, timeout_s: float, first: bool, diag: dict) -> bool:
+        """Spin until the command and the airspeed for t_ns are in (or declared absent).
+
+        Returns False if the node is shutting down.
+        """
+        start = time.perf_counter()
+        next_republish = start + 0.1
+        while True:
+            if self._have_command(t_ns):
+                self.command_absent = False
+            if self._have_airspeed(t_ns):
+                self.airspeed_absent = False
+            command_ok = self.command_absent or self._have_command(t_ns)
+            airspeed_ok = self.airspeed_absent or self._have_airspeed(t_ns)
+            if command_ok and airspeed_ok:
+                return True
+            now = time.perf_counter()
+            if now - start > timeout_s:
+                if not command_ok:
+                    self.command_absent = True
+                    self.get_logger().warning(
+                        f"lockstep: no actuator command for t={t_ns * 1e-9:.6f} s within {timeout_s:g} s: "
+                        "commanding 0 V until the controller is back")
+                if not airspeed_ok:
+                    self.airspeed_absent = True
+                    self.get_logger().warning(
+                        f"lockstep: no airspeed for t={t_ns * 1e-9:.6f} s within {timeout_s:g} s: "
+                        "holding the last airspeed until the tunnel is back")
+                continue
+            if first and now > next_republish:  # until the graph has matched, re-send step 0
+                next_republish = now + 0.1
+                self._publish_step()
+            self.waiting_for = ",".join(w for w, ok in (("command", command_ok), ("airspeed", airspeed_ok))
+                                        if not ok)
+            self._diagnostics_due(diag)
+            self.executor_.spin_once(timeout_sec=0.05)
+            if not rclpy.ok():
+                return False
+
+    def _run_lockstep(self) -> None:
+        p = self.params
+        diag = {"next": time.perf_counter(), "t0": time.perf_counter()}
+        self.command_absent = self.airspeed_absent = False
+        first = True
+        self._publish_step()
+        while rclpy.ok():
+            t_ns = self.sim.time_ns
+            if not self._lockstep_wait(t_ns, p["startup_timeout_s"] if first else p["lockstep_timeout_s"],
+                                       first, diag):
+                return
+            if first:
+                diag["t0"] = time.perf_counter()
+                first = False
+            self.waiting_for = ""
+            self.command_stale = self.command_absent or not self._have_command(t_ns)
+            volts = np.zeros(self.model.n_actuators) if self.command_stale else self.command.latest_v
+            self.sim.set_actuator_voltages(volts)
+            self._apply_airspeed()
+            self.sim.step()
+            self._publish_step()
+            self._diagnostics_due(diag)
+            self.executor_.spin_once(timeout_sec=0)
+
+    def close(self) -> None:
+        self.stop_event.set()
+        if self.thread is not None:
+            self.thread.join(timeout=2.0)
+        super().close()
+
+
+def main(args: list[str] | None = None) -> int:
+    return run_node(PlantNode, "vscl-rig-plant", args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

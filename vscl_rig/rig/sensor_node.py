@@ -1,0 +1,88 @@
+"""Sensor node (``vscl-rig-sensor``): AFC sensor voltages from the plant state.
+
+Thin shell over :class:`vscl_rig.rig.core.sensor_model.SensorModel`: for each /plant/state sample
+due at ``sample_rate_hz`` (simulation time; 0 = every sample) publishes /sensor/voltage with the
+state's stamp. Duplicate or older stamps are ignored.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import rclpy
+
+from vscl_rig.errors import ConfigError
+from vscl_rig.model.modelfile import load_plant_model
+from vscl_rig.rig import topics
+from vscl_rig.rig.core.params import SENSOR_PARAMS
+from vscl_rig.rig.core.sensor_model import SampleClock, SensorModel
+from vscl_rig.rig.node_common import OK, WARN, RigNode, run_node, stamp_to_ns
+
+
+class SensorNode(RigNode):
+    def __init__(self):
+        super().__init__("sensor", SENSOR_PARAMS)
+        p = self.params
+        if not p["model_file"]:
+            raise ConfigError("parameter sensor.model_file='': set it to a model file from `vscl-rig build`")
+        if p["lockstep"] and p["sample_rate_hz"] != 0:
+            raise ConfigError(f"parameter sensor.sample_rate_hz={p['sample_rate_hz']!r}: lockstep needs 0 "
+                              "(a sample for every plant step)")
+        self.model = load_plant_model(p["model_file"])
+        self.sensor = SensorModel(self.model.sensor_output, p["noise_rms_v"], p["noise_seed"],
+                                  p["adc_lsb_v"], p["adc_range_v"])
+        self.clock = SampleClock(p["sample_rate_hz"])
+        self.pub = topics.create_publisher(self, "/sensor/voltage")
+        self.diagnostics_pub = topics.create_publisher(self, "/diagnostics")
+        topics.create_subscription(self, "/plant/state", self._on_state)
+        self._msg = topics.message_class("/sensor/voltage")()
+        self._msg.name = [f"afc_sensor{j + 1}" for j in range(self.sensor.n_sensors)]
+        self.samples = 0
+        self.last_stamp_ns = 0
+        self.last_voltage = np.zeros(self.sensor.n_sensors)
+
+    def _on_state(self, msg) -> None:
+        t_ns = stamp_to_ns(msg.header.stamp)
+        if t_ns == self.last_stamp_ns and self.samples:
+            self.pub.publish(self._msg)  # a re-sent state (start-up): re-send the same sample
+            return
+        if not self.clock.due(t_ns):
+            return
+        q = np.asarray(msg.position, float)
+        if q.size != self.model.n_modes:
+            self.get_logger().warning(f"state with {q.size} modes ignored (model has {self.model.n_modes})",
+                                      throttle_duration_sec=1.0)
+            return
+        y = self.sensor.sample(q)
+        self._msg.header.stamp = msg.header.stamp
+        self._msg.position = y.tolist()
+        self.pub.publish(self._msg)
+        self.samples += 1
+        self.last_stamp_ns = t_ns
+        self.last_voltage = y
+
+    def on_parameter_change(self, name, value) -> None:
+        if name == "noise_rms_v":
+            self.sensor.noise_rms_v = value
+
+    def run(self) -> None:
+        next_diag = time.perf_counter()
+        while rclpy.ok():
+            self.executor_.spin_once(timeout_sec=0.05)
+            now = time.perf_counter()
+            if now >= next_diag:
+                next_diag = now + 0.5
+                clipped = self.sensor.clipped_samples
+                self.publish_status(WARN if clipped else OK,
+                                    f"{clipped} samples clipped at the ADC range" if clipped else "running",
+                                    {"samples": self.samples, "clipped_samples": clipped,
+                                     "voltage_v": self.last_voltage.tolist()}, self.last_stamp_ns)
+
+
+def main(args: list[str] | None = None) -> int:
+    return run_node(SensorNode, "vscl-rig-sensor", args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,134 @@
+"""Tunnel node (``vscl-rig-tunnel``): airspeed from a ramp profile or set-points, and the safety trip.
+
+Thin shell over :class:`vscl_rig.rig.core.tunnel_logic.TunnelLogic`. Driven by the plant's
+/plant/tip_displacement stream (simulation time): each sample updates the tip amplitude and the
+trip latch, advances the profile, and (every sample in lockstep, else at ``rate_hz``) publishes
+/tunnel/airspeed with the sample's stamp. Before the plant runs, the initial airspeed is published
+every 0.1 s (stamp 0) so that the plant can start. Set-points on /tunnel/airspeed_setpoint;
+a latched trip is cleared by /tunnel/reset_trip (topic, std_msgs/Empty, or service, std_srvs/Trigger).
+/diagnostics reports ``state`` and ``profile_complete`` (the profile ended, or the tunnel tripped and
+reached the safe airspeed): the launcher ends the run on it.
+"""
+
+from __future__ import annotations
+
+import time
+
+import rclpy
+from std_srvs.srv import Trigger
+
+from vscl_rig.rig import topics
+from vscl_rig.rig.core.params import TUNNEL_PARAMS
+from vscl_rig.rig.core.tunnel_logic import TunnelLogic, load_profile
+from vscl_rig.rig.node_common import ERROR, OK, RigNode, run_node, set_stamp, stamp_to_ns
+
+
+class TunnelNode(RigNode):
+    def __init__(self):
+        super().__init__("tunnel", TUNNEL_PARAMS)
+        p = self.params
+        profile = load_profile(p["profile_file"]) if p["profile_file"] else None
+        self.logic = TunnelLogic(profile, p["initial_airspeed_m_s"], p["setpoint_rate_m_s2"],
+                                 p["max_airspeed_m_s"], p["trip_amplitude_m"], p["trip_ramp_rate_m_s2"],
+                                 p["safe_airspeed_m_s"], p["amplitude_window_s"])
+        self.pub = topics.create_publisher(self, "/tunnel/airspeed")
+        self.diagnostics_pub = topics.create_publisher(self, "/diagnostics")
+        topics.create_subscription(self, "/plant/tip_displacement", self._on_tip)
+        topics.create_subscription(self, "/tunnel/airspeed_setpoint", self._on_setpoint)
+        topics.create_subscription(self, "/tunnel/reset_trip", lambda _msg: self._reset("topic"))
+        topics.create_subscription(self, "/diagnostics", self._on_diagnostics)
+        self.create_service(Trigger, topics.RESET_TRIP_SERVICE, self._on_reset_service)
+        self._msg = topics.message_class("/tunnel/airspeed")()
+        self.period_ns = int(round(1e9 / p["rate_hz"]))
+        self.last_tip_ns: int | None = None
+        self.next_pub_ns = 0
+        self.samples = 0
+        self._last_logged = ""
+
+    # ------------------------------------------------------------------ inputs
+    def _on_tip(self, msg) -> None:
+        t_ns = stamp_to_ns(msg.header.stamp)
+        if self.last_tip_ns is not None and t_ns <= self.last_tip_ns:
+            if t_ns == self.last_tip_ns and self.params["lockstep"]:
+                self.pub.publish(self._msg)  # a re-sent step (start-up): re-send the same airspeed
+            return
+        self.last_tip_ns = t_ns
+        self.samples += 1
+        t_s = t_ns * 1e-9
+        self.logic.observe_tip(t_s, float(msg.point.z))
+        airspeed = self.logic.update(t_s)
+        if self.params["lockstep"] or t_ns >= self.next_pub_ns:
+            self.next_pub_ns = t_ns + self.period_ns
+            self._publish(t_ns, airspeed)
+        self._log_message()
+
+    def _on_setpoint(self, msg) -> None:
+        self.logic.command_setpoint(float(msg.data))
+        self._log_message()
+
+    def _on_diagnostics(self, msg) -> None:
+        for status in msg.status:
+            if status.name == topics.DIAGNOSTIC_NAMES["plant"]:
+                values = {kv.key: kv.value for kv in status.values}
+                if values.get("diverged") == "true" and not self.logic.tripped:
+                    t_s = (self.last_tip_ns or 0) * 1e-9
+                    self.logic.trip(t_s, f"plant diverged ({values.get('divergence_reason', '')})")
+                    self._log_message()
+
+    def _reset(self, via: str) -> bool:
+        done = self.logic.reset_trip()
+        self.get_logger().info(f"trip reset via {via}" if done else f"reset via {via}: not tripped")
+        return done
+
+    def _on_reset_service(self, _request, response):
+        response.success = self._reset("service")
+        response.message = "trip reset" if response.success else "not tripped"
+        return response
+
+    def on_parameter_change(self, name, value) -> None:
+        if hasattr(self.logic, name):
+            setattr(self.logic, name, value)
+
+    # ------------------------------------------------------------------ outputs
+    def _publish(self, t_ns: int, airspeed_m_s: float) -> None:
+        set_stamp(self._msg.header.stamp, t_ns)
+        self._msg.vector.x = float(airspeed_m_s)
+        self.pub.publish(self._msg)
+
+    def _log_message(self) -> None:
+        if self.logic.last_message != self._last_logged:
+            self._last_logged = self.logic.last_message
+            self.get_logger().info(self._last_logged)
+
+    def run(self) -> None:
+        next_diag = next_initial = time.perf_counter()
+        while rclpy.ok():
+            self.executor_.spin_once(timeout_sec=0.02)
+            now = time.perf_counter()
+            if self.last_tip_ns is None and now >= next_initial:  # let the plant start
+                next_initial = now + 0.1
+                self._publish(0, self.logic.airspeed_m_s)
+            if now >= next_diag:
+                next_diag = now + self.params["diagnostics_period_s"]
+                self._publish_diagnostics()
+
+    def _publish_diagnostics(self) -> None:
+        lg = self.logic
+        state = "complete" if lg.complete else lg.mode
+        self.publish_status(ERROR if lg.tripped else OK, lg.last_message or state, {
+            "state": state, "mode": lg.mode, "profile_complete": lg.complete,
+            "airspeed_m_s": lg.airspeed_m_s, "setpoint_m_s": lg.setpoint_m_s,
+            "tripped": lg.tripped, "trip_time_s": lg.trip_time_s, "trip_airspeed_m_s": lg.trip_airspeed_m_s,
+            "trip_reason": lg.trip_reason, "max_airspeed_m_s": lg.max_airspeed_seen_m_s,
+            "tip_amplitude_m": lg.amplitude_m, "max_abs_tip_m": lg.max_abs_tip_m,
+            "trip_amplitude_m": lg.trip_amplitude_m, "samples": self.samples,
+            "sim_time_s": (self.last_tip_ns or 0) * 1e-9,
+        }, self.last_tip_ns or 0)
+
+
+def main(args: list[str] | None = None) -> int:
+    return run_node(TunnelNode, "vscl-rig-tunnel", args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
