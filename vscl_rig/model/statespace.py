@@ -101,20 +101,15 @@ def structural_statespace(model: ModalModel, inputs: str = "voltage", damping_ra
     return _named(A, np.eye(model.n_modes), model, inputs, f"{model.name}_structure")
 
 
-def frozen_k_matrix(modal_stiffness, qhh_k, airspeed_m_s, k_red, rho_kg_m3, c_ref_m) -> np.ndarray:
-    """SPEC 6: A_a = [[0, I], [-(Lambda - q QR), (rho V c / (4 k)) QI]] with q = rho V^2 / 2."""
-    if k_red <= 0:
-        raise InputError(f"frozen-k model needs k > 0, got k = {k_red!r}")
-    q_dyn = 0.5 * rho_kg_m3 * airspeed_m_s**2
-    stiff = modal_stiffness - q_dyn * qhh_k.real
-    damp = -(rho_kg_m3 * airspeed_m_s * c_ref_m / (4.0 * k_red)) * qhh_k.imag
-    return _second_order(stiff, damp)
-
-
 def frozen_k_statespace(model: ModalModel, qhh_k: np.ndarray, airspeed_m_s: float, k_red: float,
-                        rho_kg_m3: float, c_ref_m: float, inputs: str = "voltage") -> control.StateSpace:
-    """The paper's pseudo-transient aeroelastic model at (V, k) (SPEC 6)."""
-    A = frozen_k_matrix(model.modal_stiffness, qhh_k, airspeed_m_s, k_red, rho_kg_m3, c_ref_m)
+                        rho_kg_m3: float, c_ref_m: float, inputs: str = "voltage",
+                        qi_over_k: np.ndarray | None = None) -> control.StateSpace:
+    """The paper's pseudo-transient aeroelastic model at (V, k) (SPEC 6); the state matrix is the one the
+    p-k solver uses (:func:`vscl_rig.model.flutter.frozen_k_state_matrix`)."""
+    from vscl_rig.model.flutter import frozen_k_state_matrix
+
+    A = frozen_k_state_matrix(model.modal_stiffness, qhh_k, airspeed_m_s, k_red, rho_kg_m3, c_ref_m,
+                              qi_over_k=qi_over_k)
     return _named(A, np.eye(model.n_modes), model, inputs, f"{model.name}_frozen_k_V{airspeed_m_s:g}")
 
 

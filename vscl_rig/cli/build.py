@@ -1,0 +1,73 @@
+"""``vscl-rig build PLATE -o FILE``: write the plant model file the rig runs on (issue 4)."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from vscl_rig.cli.common import parse_mesh, parse_range, print_json, progress, step
+from vscl_rig.cli.transient import resolve_plate
+from vscl_rig.errors import InputError
+from vscl_rig.model.config import load_plate_config
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("build", help="build the plant model file (modes, Qhh, p-k, RFA, gain schedule)",
+                       description="Build everything the rig needs into one versioned NPZ file.")
+    p.add_argument("plate", help="plate config YAML or shipped plate name")
+    p.add_argument("-o", "--output", required=True, help="model file to write (.npz)")
+    p.add_argument("--speeds", default="30:320:5", help="p-k airspeeds START:STOP:STEP [m/s] = the model's range")
+    p.add_argument("--sigma", type=float, default=None, help="pole shift of the controller [1/s] (default 5)")
+    p.add_argument("--lags", type=int, default=None, help="RFA lag roots (default 4)")
+    p.add_argument("--boxes", default=None, metavar="NCxNS", help="DLM boxes override")
+    p.add_argument("--voltage-limit", type=float, default=None, help="actuator saturation [V] (default 1000)")
+    p.add_argument("--no-cache", action="store_true", help="recompute the AICs even if cached")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from vscl_rig.model.build import BuildOptions, build_plant_model
+    from vscl_rig.model.modelfile import save_plant_model
+
+    config = load_plate_config(resolve_plate(args.plate))
+    options = BuildOptions(speeds_m_s=parse_range(args.speeds, "--speeds"), use_cache=not args.no_cache)
+    if args.sigma is not None:
+        options.sigma = args.sigma
+    if args.lags is not None:
+        options.n_lags = args.lags
+    if args.voltage_limit is not None:
+        options.voltage_limit_v = args.voltage_limit
+    if args.boxes:
+        options.boxes = parse_mesh(args.boxes)
+    out = Path(args.output)
+    if out.suffix != ".npz":
+        raise InputError(f"-o/--output: the model file must end in .npz, got {str(out)!r}")
+    with step(f"building the plant model of {config.name}", quiet=args.json):
+        plant, report = build_plant_model(config, options, progress=lambda m: progress(m, args.json))
+    sha = save_plant_model(plant, out)
+    result = {
+        "path": str(out),
+        "sha256": sha,
+        "plate": config.name,
+        "flutter_speed_m_s": plant.flutter_speed_m_s,
+        "flutter_frequency_hz": plant.flutter_frequency_hz,
+        "divergence_speed_m_s": plant.divergence_speed_m_s,
+        "rfa_flutter_speed_m_s": report.rfa_flutter_speed_m_s,
+        "rfa_max_error": report.rfa_max_error,
+        "airspeed_range_m_s": list(plant.airspeed_range_m_s),
+        "n_states": plant.n_states,
+        "schedule_airspeeds_m_s": plant.schedule.airspeeds_m_s,
+        "timings_s": report.timings_s,
+    }
+    if args.json:
+        print_json(result)
+        return 0
+    fmt = lambda v, unit: "none in range" if v is None else f"{v:.2f} {unit}"  # noqa: E731
+    print(f"model file {out} (sha256 {sha[:16]}...)")
+    print(f"  p-k flutter speed   {fmt(plant.flutter_speed_m_s, 'm/s')} at {fmt(plant.flutter_frequency_hz, 'Hz')}")
+    print(f"  RFA flutter speed   {fmt(report.rfa_flutter_speed_m_s, 'm/s')} (fit error {100 * report.rfa_max_error:.2f} %)")
+    print(f"  divergence speed    {fmt(plant.divergence_speed_m_s, 'm/s')}")
+    print(f"  airspeed range      {plant.airspeed_range_m_s[0]:g} - {plant.airspeed_range_m_s[1]:g} m/s, "
+          f"{plant.n_states} states, schedule at {plant.schedule.airspeeds_m_s.size} airspeeds")
+    return 0

@@ -1,0 +1,248 @@
+"""Build the plant model file: plate config -> modes -> Qhh -> p-k -> RFA -> gain schedule (issue 4).
+
+:func:`build_plant_model` is the one function the rig's model file comes from; its result, a
+:class:`~vscl_rig.model.plant.PlantModel`, is saved by :mod:`vscl_rig.model.modelfile` and loaded by the
+nodes without running the FE or DLM code again.
+
+Controller schedule (SPEC 6): at each scheduled airspeed V the design model is the frozen-k aeroelastic
+model at (V, k_crit(V)), k_crit from the p-k solution of the critical mode (the flutter mode if the plate
+flutters, else the divergence mode, else the least-damped mode), with the physical input (actuator
+voltages, B = [0; Ba]) and the sensor voltages as the only measurement (C = [Cs, 0]). The state feedback
+places the poles by the rig's rule (reflect unstable poles, then shift left by sigma); the Luenberger
+observer places its poles ``observer_factor`` times further left. Both are checked for controllability and
+observability (PBH, energy-scaled) first.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from vscl_rig.errors import InputError, ModelError
+from vscl_rig.model import control_design as cd
+from vscl_rig.model.config import PlateConfig, config_sha256, config_yaml, load_plate_config
+from vscl_rig.model.plant import ControllerSchedule, PlantModel
+
+
+@dataclass
+class BuildOptions:
+    """Choices of the model file that are not properties of the plate (defaults = the rig's)."""
+
+    speeds_m_s: np.ndarray = field(default_factory=lambda: np.arange(30.0, 320.0 + 1e-9, 5.0))
+    n_lags: int = 4
+    # Roger fit over k <= 3: the flutter range (k ~ 0.1-0.5) is fitted to < 3 % while every mode stays inside
+    # the fitted range above about 70 m/s; fitting the whole table (k up to ~6 for 30 m/s) lets the
+    # apparent-mass growth at high k dominate the least squares and moved bkwd1's RFA flutter speed by 5 %
+    rfa_k_max: float = 3.0
+    sigma: float = 5.0  # 1/s: every closed-loop pole at Re <= -sigma (issue 4 scenario 3 asks Re <= -5)
+    pole_rule: str = "reflect"
+    observer_factor: float = 3.0
+    observer_min_real: float = -30.0
+    schedule_step_m_s: float = 10.0
+    voltage_limit_v: float = 1000.0
+    boxes: tuple[int, int] | None = None
+    use_cache: bool = True
+
+    def check(self) -> None:
+        speeds = np.asarray(self.speeds_m_s, dtype=float)
+        if speeds.size < 3 or np.any(~np.isfinite(speeds)) or np.any(speeds <= 0) or np.any(np.diff(speeds) <= 0):
+            raise InputError(f"speeds must be >= 3 positive increasing values, got {speeds.tolist()[:6]}...")
+        for name in ("sigma", "observer_factor", "schedule_step_m_s", "voltage_limit_v"):
+            value = getattr(self, name)
+            if not np.isfinite(value) or value <= 0:
+                raise InputError(f"{name} must be > 0, got {value!r}")
+        if self.n_lags < 1:
+            raise InputError(f"n_lags must be >= 1, got {self.n_lags}")
+
+
+@dataclass
+class BuildReport:
+    """What the build produced besides the model: timings and the checks it made."""
+
+    timings_s: dict
+    rfa_max_error: float
+    rfa_flutter_speed_m_s: float | None
+    schedule_checks: list[dict]
+    flutter: object  # FlutterAnalysis
+
+
+def _critical(pk, airspeed_m_s: float) -> tuple[int, float]:
+    """(mode index, k) of the critical mode at V: flutter mode, else divergence mode, else least damped."""
+    res = pk
+    crossing = res.first("flutter") or res.first("divergence")
+    speeds = res.speeds_m_s
+    if crossing is not None:
+        i = crossing.mode - 1
+    else:
+        g_at = [np.interp(airspeed_m_s, speeds, res.g[m]) for m in range(res.n_modes)]
+        i = int(np.argmax(g_at))
+    k = float(np.interp(airspeed_m_s, speeds, res.k[i]))
+    return i, max(k, 0.0)
+
+
+def design_at(modal, gaf, pk, airspeed_m_s: float, rho: float, c_ref: float, options: BuildOptions) -> dict:
+    """Design model, gains and checks at one airspeed (see module docstring)."""
+    from vscl_rig.model.flutter import frozen_k_state_matrix
+
+    mode, k = _critical(pk, airspeed_m_s)
+    qhh = gaf.at(k, warn=False)
+    A = frozen_k_state_matrix(modal.modal_stiffness, qhh, airspeed_m_s, k, rho, c_ref,
+                              qi_over_k=gaf.qi_over_k(k, warn=False))
+    n = modal.n_modes
+    B = np.vstack([np.zeros((n, modal.actuator_input.shape[1])), modal.actuator_input])
+    C = np.hstack([modal.sensor_output, np.zeros_like(modal.sensor_output)])
+    ctrb = cd.require_controllable(A, B, f"{modal.name} at {airspeed_m_s:g} m/s")
+    obsv = cd.require_observable(A, C, f"{modal.name} at {airspeed_m_s:g} m/s")
+    open_loop = np.linalg.eigvals(A)
+    targets = cd.target_poles(open_loop, options.sigma, options.pole_rule)
+    K = cd.place_gain(A, B, targets)
+    obs_targets = cd.observer_poles(targets, options.observer_factor, options.observer_min_real)
+    L = cd.observer_gain(A, C, obs_targets)
+    return dict(A=A, B=B, C=C, K=K, L=L, k=k, mode=mode + 1, open_loop=open_loop, targets=targets,
+                observer_targets=obs_targets, ctrb=ctrb, obsv=obsv)
+
+
+def separation_poles(plant: PlantModel, design: dict, airspeed_m_s: float) -> np.ndarray:
+    """Closed-loop poles of the RFA plant (with lag states) under the frozen-k observer-based controller."""
+    Ap = plant.state_matrix(airspeed_m_s)
+    Bp = plant.input_matrix()[:, : plant.n_actuators]
+    Cp = plant.output_matrix()[1:]
+    A, B, C, K, L = (design[x] for x in ("A", "B", "C", "K", "L"))
+    top = np.hstack([Ap, -Bp @ K])
+    bottom = np.hstack([L @ Cp, A - B @ K - L @ C])
+    return np.linalg.eigvals(np.vstack([top, bottom]))
+
+
+def build_plant_model(config: PlateConfig | str | Path, options: BuildOptions | None = None,
+                      progress=None) -> tuple[PlantModel, BuildReport]:
+    """Everything the rig needs for one plate (see module docstring).
+
+    Parameters
+    ----------
+    config : PlateConfig or path of a plate YAML
+    options : BuildOptions
+    progress : callable(str), optional, for progress lines
+
+    Returns
+    -------
+    (PlantModel, BuildReport)
+    """
+    from vscl_rig.model.flutter import flutter_analysis
+    from vscl_rig.model.gaf import fit_rfa
+    from vscl_rig.model.statespace import ModalModel
+
+    say = progress or (lambda _msg: None)
+    if not isinstance(config, PlateConfig):
+        config = load_plate_config(config)
+    options = options or BuildOptions()
+    options.check()
+    timings = {}
+    t0 = time.perf_counter()
+    say(f"modes, Qhh and p-k of {config.name} ({len(options.speeds_m_s)} airspeeds)")
+    fa = flutter_analysis(config, options.speeds_m_s, boxes=options.boxes, use_cache=options.use_cache)
+    timings.update(fa.timings_s)
+    sm, gaf, pk = fa.structural_model, fa.gaf, fa.result
+    rho, c_ref = pk.air_density_kg_m3, pk.reference_chord_m
+    modal = ModalModel.from_structural(sm)
+
+    t0 = time.perf_counter()
+    say(f"rational-function fit ({options.n_lags} lag roots)")
+    rfa = fit_rfa(gaf, n_lags=options.n_lags, k_max=options.rfa_k_max)
+    timings["rfa_s"] = time.perf_counter() - t0
+
+    flutter = pk.first("flutter")
+    divergence = pk.first("divergence")
+    speeds = np.asarray(options.speeds_m_s, dtype=float)
+    plant = PlantModel(
+        plate_name=config.name,
+        frequencies_hz=sm.frequencies_hz,
+        modal_stiffness=sm.modal_stiffness,
+        actuator_input=sm.modal_actuator_input,
+        sensor_output=sm.modal_sensor_output,
+        tip_force_input=sm.tip_force_modal,
+        tip_displacement_row=sm.tip_displacement_row,
+        tip_position_m=sm.tip_xy,
+        air_density_kg_m3=rho,
+        reference_chord_m=c_ref,
+        mach=gaf.mach,
+        k_table=gaf.k,
+        qhh_table=gaf.qhh,
+        lag_roots=rfa.lag_roots,
+        rfa_coeffs=rfa.coeffs,
+        airspeed_range_m_s=(float(speeds[0]), float(speeds[-1])),
+        flutter_speed_m_s=flutter.speed_m_s if flutter else None,
+        flutter_frequency_hz=flutter.frequency_hz if flutter else None,
+        divergence_speed_m_s=divergence.speed_m_s if divergence else None,
+        voltage_limit_v=options.voltage_limit_v,
+        pk_speeds_m_s=pk.speeds_m_s,
+        pk_table=pk.pk_table(),
+        config_yaml=config_yaml(config),
+        config_sha256=config_sha256(config),
+    )
+
+    t0 = time.perf_counter()
+    say("RFA flutter speed (eigenvalues of A(V))")
+    rfa_flutter = rfa_flutter_speed(plant)
+    timings["rfa_flutter_s"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    sched_speeds = np.unique(np.append(np.arange(speeds[0], speeds[-1], options.schedule_step_m_s), speeds[-1]))
+    say(f"controller and observer schedule at {sched_speeds.size} airspeeds")
+    designs, checks = [], []
+    for v in sched_speeds:
+        try:
+            d = design_at(modal, gaf, pk, float(v), rho, c_ref, options)
+        except ModelError as exc:
+            raise ModelError(f"controller design at {v:g} m/s failed: {exc}") from None
+        designs.append(d)
+        sep = separation_poles(plant, d, float(v))
+        checks.append(dict(airspeed_m_s=float(v), k=d["k"], mode=d["mode"],
+                           open_loop_max_re=float(np.max(d["open_loop"].real)),
+                           design_closed_loop_max_re=float(np.max(np.linalg.eigvals(d["A"] - d["B"] @ d["K"]).real)),
+                           rfa_closed_loop_max_re=float(np.max(sep.real)),
+                           pbh_ctrb_min=float(d["ctrb"].mu.min()), pbh_obsv_min=float(d["obsv"].mu.min()),
+                           raw_ctrb_cond=d["ctrb"].raw_matrix_condition,
+                           max_gain_v=float(np.max(np.abs(d["K"])))))
+    timings["schedule_s"] = time.perf_counter() - t0
+    plant.schedule = ControllerSchedule(
+        airspeeds_m_s=sched_speeds,
+        design_A=np.stack([d["A"] for d in designs]),
+        design_B=np.stack([d["B"] for d in designs]),
+        design_C=designs[0]["C"],
+        K=np.stack([d["K"] for d in designs]),
+        L=np.stack([d["L"] for d in designs]),
+        method=f"pole_placement:{options.pole_rule}:sigma={options.sigma:g}",
+    )
+    plant.extras = {
+        "build_options": {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in asdict(options).items()},
+        "rfa_max_error": rfa.max_error,
+        "rfa_flutter_speed_m_s": rfa_flutter,
+        "schedule_checks": checks,
+        "natural_frequencies_hz": sm.frequencies_hz.tolist(),
+        "boxes": list(gaf.boxes),
+    }
+    return plant, BuildReport(timings, rfa.max_error, rfa_flutter, checks, fa)
+
+
+def rfa_growth_rate(plant: PlantModel, airspeed_m_s: float) -> float:
+    """max Re(eig A(V)) of the RFA model over its oscillatory/structural roots [1/s]."""
+    return float(np.max(np.linalg.eigvals(plant.state_matrix(airspeed_m_s)).real))
+
+
+def rfa_flutter_speed(plant: PlantModel, step_m_s: float = 2.0, tol_m_s: float = 1e-3) -> float | None:
+    """Lowest airspeed where an eigenvalue of the RFA model A(V) crosses into Re > 0 (bisection)."""
+    lo, hi = plant.airspeed_range_m_s
+    grid = np.arange(lo, hi + 1e-9, step_m_s)
+    rates = np.array([rfa_growth_rate(plant, v) for v in grid])
+    # at V -> lo the aerodynamic damping makes every root stable; find the first sign change
+    idx = np.flatnonzero((rates[:-1] <= 0) & (rates[1:] > 0))
+    if idx.size == 0:
+        return None
+    a, b = float(grid[idx[0]]), float(grid[idx[0] + 1])
+    while b - a > tol_m_s:
+        mid = 0.5 * (a + b)
+        a, b = (mid, b) if rfa_growth_rate(plant, mid) <= 0 else (a, mid)
+    return 0.5 * (a + b)
