@@ -48,6 +48,7 @@ from vscl_rig.errors import InputError, ModelError
 from vscl_rig.model.gaf import ExtrapolationWarning, GafTable
 
 REAL_ROOT_TOL = 1e-6  # |Im(p)| / omega_ref below this is a real root
+G_NOISE = 1e-6  # |g| below this on both sides of a sign change is round-off, not a crossing
 
 
 # --------------------------------------------------------------------------- the shared eigen step
@@ -433,6 +434,8 @@ def find_crossings(result: PkResult, solver: PkSolver | None = None, states: lis
         for a in range(V.size - 1):
             b = a + 1
             pa, pb = p[a], p[b]
+            if max(abs(result.g[i, a]), abs(result.g[i, b])) < G_NOISE:
+                continue  # an aerodynamically inert mode (in-plane, w = 0): g is round-off
             if pa.real < 0 <= pb.real:
                 kind = "divergence" if pb.imag == 0.0 else "flutter"
                 if kind == "flutter" and pa.imag == 0.0:
