@@ -66,7 +66,8 @@ def run(args: argparse.Namespace) -> int:
     fmt = lambda v, unit: "none in range" if v is None else f"{v:.2f} {unit}"  # noqa: E731
     print(f"model file {out} (sha256 {sha[:16]}...)")
     print(f"  p-k flutter speed   {fmt(plant.flutter_speed_m_s, 'm/s')} at {fmt(plant.flutter_frequency_hz, 'Hz')}")
-    print(f"  RFA flutter speed   {fmt(report.rfa_flutter_speed_m_s, 'm/s')} (fit error {100 * report.rfa_max_error:.2f} %)")
+    print(f"  RFA flutter speed   {fmt(report.rfa_flutter_speed_m_s, 'm/s')} "
+          f"(fit error {100 * report.rfa_max_error:.2f} %)")
     print(f"  divergence speed    {fmt(plant.divergence_speed_m_s, 'm/s')}")
     print(f"  airspeed range      {plant.airspeed_range_m_s[0]:g} - {plant.airspeed_range_m_s[1]:g} m/s, "
           f"{plant.n_states} states, schedule at {plant.schedule.airspeeds_m_s.size} airspeeds")

@@ -110,7 +110,7 @@ def frozen_k_statespace(model: ModalModel, qhh_k: np.ndarray, airspeed_m_s: floa
 
     A = frozen_k_state_matrix(model.modal_stiffness, qhh_k, airspeed_m_s, k_red, rho_kg_m3, c_ref_m,
                               qi_over_k=qi_over_k)
-    return _named(A, np.eye(model.n_modes), model, inputs, f"{model.name}_frozen_k_V{airspeed_m_s:g}")
+    return _named(A, np.eye(model.n_modes), model, inputs, f"{model.name}_frozen_k_V{airspeed_m_s:.0f}")
 
 
 def rfa_statespace(plant, airspeed_m_s: float) -> control.StateSpace:

@@ -1,0 +1,172 @@
+"""Issue 4: state-space models, pole placement, observers, saturation, the model file."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from conftest import PLATES, load_validation, print_table
+
+from vscl_rig.errors import ModelError, ModelFileError
+from vscl_rig.model import control_design as cd
+from vscl_rig.model.build import BuildOptions, _critical, build_plant_model, rfa_flutter_speed
+from vscl_rig.model.closedloop import recoverable_disturbance_m, simulate
+from vscl_rig.model.config import load_plate_config
+from vscl_rig.model.flutter import flutter_analysis
+from vscl_rig.model.flutter_control import envelope_rate, frozen_k_case
+from vscl_rig.model.modelfile import load_plant_model, save_plant_model
+from vscl_rig.model.statespace import ModalModel, rfa_statespace
+from vscl_rig.rig.core.plant_sim import initial_state
+
+SPEEDS = np.arange(30.0, 320.0 + 1e-9, 5.0)
+
+
+@pytest.fixture(scope="module")
+def bkwd1_plant():
+    return build_plant_model(PLATES / "bkwd1.yaml", BuildOptions(speeds_m_s=SPEEDS))
+
+
+def _rate_matches(case, closed: bool) -> None:
+    """The measured envelope growth rate equals max Re of the eigenvalues (the slowest / fastest mode)."""
+    poles = case.closed_loop_poles if closed else case.open_loop_poles
+    signal = case.tip_closed_m if closed else case.tip_open_m
+    measured = envelope_rate(case.t_s, signal, t_from_s=0.05)
+    # 3 % (or 0.3 1/s): the envelope fit on sampled peaks of a multi-mode signal, not of one pure mode
+    assert measured == pytest.approx(np.max(poles.real), rel=0.03, abs=0.3), (measured, np.max(poles.real))
+
+
+def test_frozen_k_swept30_decays_at_175_and_grows_at_200():
+    data = load_validation("flutter_swept30_cscl.json")
+    cfg = load_plate_config(PLATES / "swept30_bkwd.yaml")
+    fa = flutter_analysis(cfg, np.arange(50.0, 301.0, 25.0))
+    model = ModalModel.from_structural(fa.structural_model)
+    rows = []
+    for V, k, grows in [(175.0, 0.29, False), (200.0, 0.2325, True)]:
+        case = frozen_k_case(model, fa.gaf.at(k), V, k, 1.225, data["reference_chord_m"], sigma=20.0)
+        rows.append([V, k, float(np.max(case.open_loop_poles.real)), envelope_rate(case.t_s, case.tip_open_m, 0.05)])
+        assert case.open_loop_growing == grows
+        _rate_matches(case, closed=False)
+        assert case.closed_loop_decaying
+    print_table("swept30 backward, frozen-k", ["V", "k", "max Re(p)", "measured rate"], rows)
+
+
+@pytest.mark.parametrize("plate", ["bkwd1", "bkwd2"])
+def test_frozen_k_tapered_plates_just_above_flutter(plate):
+    cfg = load_plate_config(PLATES / f"{plate}.yaml")
+    fa = flutter_analysis(cfg, SPEEDS)
+    vf = fa.result.first("flutter").speed_m_s
+    V = 1.05 * vf
+    _, k = _critical(fa.result, V)
+    case = frozen_k_case(ModalModel.from_structural(fa.structural_model), fa.gaf.at(k), V, k, 1.225,
+                         cfg.reference_chord_m, sigma=20.0, inputs="modal", rule="paper")
+    print(f"{plate}: flutter {vf:.1f} m/s; at {V:.1f} m/s max Re open {case.open_loop_poles.real.max():.2f}, "
+          f"closed {case.closed_loop_poles.real.max():.2f} 1/s")
+    assert case.open_loop_growing and case.closed_loop_decaying
+    assert cd.poles_match(case.closed_loop_poles, case.target_poles, 1e-6)
+    _rate_matches(case, closed=False)
+    _rate_matches(case, closed=True)
+
+
+def test_rfa_model_reproduces_pk_flutter_speed(bkwd1_plant):
+    plant, report = bkwd1_plant
+    v_rfa = rfa_flutter_speed(plant)
+    print(f"p-k {plant.flutter_speed_m_s:.2f} m/s, RFA {v_rfa:.2f} m/s, fit error {100 * report.rfa_max_error:.2f} %")
+    assert v_rfa == pytest.approx(plant.flutter_speed_m_s, rel=0.02)  # issue 4: within 2 %
+    sys = rfa_statespace(plant, 100.0)
+    assert sys.nstates == plant.n_states and "tip_displacement" in sys.output_labels
+
+
+def test_pbh_versus_naive_rank(bkwd1_plant):
+    plant, _ = bkwd1_plant
+    A, B, C = (plant.schedule.design_A[0], plant.schedule.design_B[0], plant.schedule.design_C)
+    rep = cd.pbh_controllability(A, B)
+    assert rep.passed and rep.raw_matrix_condition > 1e15
+    import control
+
+    assert np.linalg.matrix_rank(control.ctrb(A, B)) < A.shape[0]  # the naive test wrongly says 'not controllable'
+    assert cd.pbh_observability(A, C).passed
+    with pytest.raises(ModelError, match="not controllable"):
+        cd.require_controllable(A, np.zeros_like(B))
+
+
+def test_voltage_model_bkwd1_at_1p1_flutter(bkwd1_plant):
+    plant, report = bkwd1_plant
+    V = 1.1 * plant.flutter_speed_m_s
+    A, B, K, L = plant.schedule.interpolate(V)
+    assert np.max(np.linalg.eigvals(A).real) > 20.0  # strongly unstable open loop (~ +30 1/s)
+    assert np.max(np.linalg.eigvals(A - B @ K).real) <= -5.0 + 1e-6  # issue 4: all poles at Re <= -5 1/s
+    from vscl_rig.model.build import design_at, separation_poles
+
+    d = design_at(ModalModel.from_plant(plant), report.flutter.gaf, report.flutter.result, V, 1.225,
+                  plant.reference_chord_m, BuildOptions())
+    assert np.max(separation_poles(plant, d, V).real) < 0  # observer + controller on the RFA plant
+    x0 = initial_state(plant, "flutter", 1e-3)
+    assert simulate(plant, V, x0, closed_loop=False).diverged
+    run = simulate(plant, V, x0)
+    imp = simulate(plant, V, tip_impulse_n_s=1e-3)  # 1 N x 1 ms
+    assert run.recovered(1e-3) and np.max(np.abs(run.voltage_v)) <= plant.voltage_limit_v
+    assert imp.recovered(np.max(np.abs(imp.tip_m)))
+    print(f"bkwd1 at {V:.1f} m/s: 1 mm -> peak {run.peak_voltage_v:.0f} V (demand {run.unsaturated_peak_v:.0f} V);"
+          f" 1 N x 1 ms -> peak {imp.peak_voltage_v:.1f} V")
+
+
+@pytest.mark.slow
+def test_recoverable_disturbance_and_highest_airspeed(bkwd1_plant):
+    plant, _ = bkwd1_plant
+    vf = plant.flutter_speed_m_s
+    amp = recoverable_disturbance_m(plant, 1.1 * vf, tol_m=5e-5, duration_s=1.5)
+    speeds = np.arange(vf, 1.4 * vf, 0.02 * vf)
+    ok = [v for v in speeds
+          if simulate(plant, v, initial_state(plant, "flutter", 1e-3), duration_s=1.5).recovered(1e-3)]
+    highest = max(ok) if ok else None
+    print(f"recoverable flutter-mode disturbance at 1.1 x {vf:.1f} m/s: {1e3 * amp:.2f} mm (SPEC reference about "
+          f"2.7 mm); highest airspeed recovering 1 mm: {highest:.1f} m/s = {highest / vf:.2f} x flutter")
+    # bounded region: more than the 1 mm the rig uses, less than the unbounded recovery of a linear loop;
+    # SPEC's reference (2.7 mm) came from another controller; the same order of magnitude is what is checked
+    assert 1e-3 < amp < 1e-2
+    assert highest is not None and highest >= 1.1 * vf
+
+
+def test_model_file_round_trip_and_corruption(bkwd1_plant, tmp_path):
+    plant, _ = bkwd1_plant
+    path = tmp_path / "bkwd1.npz"
+    sha = save_plant_model(plant, path)
+    assert len(sha) == 64
+    back = load_plant_model(path)
+    for name in ("modal_stiffness", "actuator_input", "rfa_coeffs", "qhh_table", "pk_table"):
+        np.testing.assert_array_equal(getattr(back, name), getattr(plant, name))
+    np.testing.assert_array_equal(back.schedule.K, plant.schedule.K)
+    assert back.config_sha256 == plant.config_sha256 and "bkwd1" in back.config_yaml
+    assert back.flutter_speed_m_s == plant.flutter_speed_m_s and back.divergence_speed_m_s is None
+    np.testing.assert_array_equal(back.state_matrix(200.0), plant.state_matrix(200.0))
+    # corrupted: flip bytes in the middle
+    raw = bytearray(path.read_bytes())
+    raw[len(raw) // 2 : len(raw) // 2 + 64] = bytes(64)
+    bad = tmp_path / "bad.npz"
+    bad.write_bytes(bytes(raw))
+    with pytest.raises(ModelFileError):
+        load_plant_model(bad)
+    (tmp_path / "trunc.npz").write_bytes(path.read_bytes()[:1000])
+    with pytest.raises(ModelFileError, match="not a readable"):
+        load_plant_model(tmp_path / "trunc.npz")
+    with pytest.raises(ModelFileError, match="does not exist"):
+        load_plant_model(tmp_path / "none.npz")
+
+
+def test_model_file_unknown_version(bkwd1_plant, tmp_path):
+    plant, _ = bkwd1_plant
+    path = tmp_path / "v.npz"
+    save_plant_model(plant, path)
+    with np.load(path) as npz:
+        arrays = {k: npz[k] for k in npz.files}
+    arrays["format_version"] = np.asarray(99)
+    np.savez(tmp_path / "v99.npz", **arrays)
+    with pytest.raises(ModelFileError, match="format_version 99"):
+        load_plant_model(tmp_path / "v99.npz")
+
+
+def test_refuses_airspeed_outside_model_range(bkwd1_plant):
+    plant, _ = bkwd1_plant
+    with pytest.raises(ModelError, match="outside the model's range"):
+        plant.state_matrix(plant.airspeed_range_m_s[1] + 1.0)
+    with pytest.raises(ModelError):
+        plant.state_matrix(float("nan"))
