@@ -1,0 +1,117 @@
+"""``vscl-rig analyze BAG [BAG2]``: damping, frequency and flutter onset from recorded bags.
+
+Prints a table of (airspeed, frequency, damping, uncertainty, mode), the flutter onset from data,
+the trip airspeed and the topic counts; ``--report DIR`` writes plots and ``report.md``; ``--json``
+prints one JSON object (two bags: ``{"bags": [..., ...]}`` plus the first bag's keys at top level);
+``--repair OUT`` rewrites a truncated bag (recorder killed) as a complete one first.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from vscl_rig.cli.common import print_json, progress
+
+
+def add_parser(subparsers) -> None:
+    p = subparsers.add_parser("analyze", help="identify damping/frequency vs airspeed and flutter onset from bags",
+                              description=__doc__)
+    p.add_argument("bags", nargs="+", metavar="BAG", help="bag directory (or .mcap/.db3); two for a comparison")
+    p.add_argument("--report", metavar="DIR", help="write PNG plots and report.md into DIR")
+    p.add_argument("--model", metavar="FILE", help="model file for p-k curves (default: from /rig/config)")
+    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    p.add_argument("--window", type=float, default=2.0, metavar="S", help="window length, s (default 2)")
+    p.add_argument("--step", type=float, default=0.5, metavar="S", help="window step, s (default 0.5)")
+    p.add_argument("--method", choices=["next-era", "matrix-pencil"], default="next-era",
+                   help="identification method (default next-era; matrix-pencil for free decays)")
+    p.add_argument("--repair", metavar="OUT", help="first rewrite the (single) bag as a complete bag at OUT")
+    p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
+    p.set_defaults(func=run)
+
+
+def _load_model(path: str | None, signals, quiet: bool):
+    from vscl_rig.analysis.ramp import model_file_from_config
+    from vscl_rig.errors import ModelFileError
+    from vscl_rig.model.modelfile import file_sha256, load_plant_model
+
+    if path is not None:
+        return load_plant_model(path), path
+    found, sha = model_file_from_config(signals.rig_config, Path(signals.path))
+    if found is None:
+        return None, None
+    try:
+        model = load_plant_model(found)
+    except ModelFileError as exc:
+        progress(f"model file from /rig/config not used: {exc}", quiet)
+        return None, None
+    if sha and len(sha) == 64 and file_sha256(found) != sha:
+        progress(f"warning: {found} does not match the sha256 recorded in /rig/config", quiet)
+    return model, found
+
+
+def run(args) -> int:
+    from vscl_rig.analysis.bagio import repair_bag
+    from vscl_rig.analysis.identification import IdentificationSettings
+    from vscl_rig.analysis.ramp import analyze_ramp, extract_signals, pk_curves
+    from vscl_rig.errors import InputError
+
+    if len(args.bags) > 2:
+        raise InputError(f"BAG: at most two bags (a comparison), got {len(args.bags)}")
+    if args.window <= 0 or args.step <= 0:
+        raise InputError(f"--window/--step: must be > 0, got {args.window}, {args.step}")
+    bags = list(args.bags)
+    if args.repair:
+        if len(bags) != 1:
+            raise InputError("--repair: give exactly one BAG")
+        bag = repair_bag(bags[0], args.repair)
+        progress(f"repaired {bags[0]} -> {args.repair} ({sum(t.count for t in bag.topics.values())} messages)",
+                 args.quiet)
+        bags = [args.repair]
+    runs, model, model_file = [], None, None
+    for bag in bags:
+        progress(f"reading {bag}", args.quiet)
+        signals = extract_signals(bag)
+        for note in signals.notes:
+            progress(f"note: {note}", args.quiet)
+        if model is None:
+            model, model_file = _load_model(args.model, signals, args.quiet)
+        settings = IdentificationSettings(method=args.method)
+        progress(f"identifying modes on {args.window} s windows", args.quiet)
+        analysis = analyze_ramp(signals, model=model, window_s=args.window, step_s=args.step,
+                                settings=settings, model_file=model_file)
+        runs.append((signals, analysis))
+    if args.report:
+        from vscl_rig.analysis.report import write_report
+
+        path = write_report(runs, pk_curves(model), Path(args.report))
+        progress(f"report: {path}", args.quiet)
+    if args.json:
+        objs = [a.to_json() for _, a in runs]
+        out = dict(objs[0])
+        if len(objs) == 2:
+            out["bags"] = objs
+        print_json(out)
+        return 0
+    _print_text(runs)
+    return 0
+
+
+def _print_text(runs) -> None:
+    from vscl_rig.analysis.report import summary_rows
+
+    for i, (_signals, a) in enumerate(runs):
+        print(f"== bag {i + 1}: {a.bag}")
+        print(f"{'V [m/s]':>8} {'mode':>6} {'f [Hz]':>8} {'+/-':>6} {'g':>8} {'+/-':>7} {'zeta':>8}")
+        for e in sorted(a.estimates, key=lambda r: (r["mode"], r["V_m_s"])):
+            print(f"{e['V_m_s']:8.1f} {e['mode']:>6} {e['frequency_hz']:8.2f} {e['frequency_std_hz']:6.2f} "
+                  f"{e['g']:8.4f} {e['g_std']:7.4f} {e['zeta']:8.4f}")
+        for name, value in summary_rows(a):
+            print(f"{name}: {value}")
+        print("topics: " + ", ".join(f"{t} {n}" for t, n in a.topics.items()))
+    if len(runs) == 2:
+        print("== comparison")
+        rows = [summary_rows(a) for _, a in runs]
+        for k, (name, _) in enumerate(rows[0]):
+            print(f"{name:>48}: {rows[0][k][1]:>28} | {rows[1][k][1]}")
+    sys.stdout.flush()
