@@ -24,16 +24,16 @@ def main() -> None:
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as cache:
         os.environ["VSCL_RIG_CACHE"] = cache  # a cold cache: nothing computed before
-        from vscl_rig.model.build import build_plant_model
+        from vscl_rig.model.build import build_with_report
         from vscl_rig.model.modelfile import save_plant_model
 
         out = Path(cache) / "plant.npz"
         t0 = time.perf_counter()
-        plant, report = build_plant_model(args.plate)
+        plant, report = build_with_report(args.plate)
         save_plant_model(plant, out)
         cold = time.perf_counter() - t0
         t0 = time.perf_counter()
-        plant, report = build_plant_model(args.plate)
+        plant, report = build_with_report(args.plate)
         save_plant_model(plant, out)
         warm = time.perf_counter() - t0
     print(f"model file build: cold cache {cold:.2f} s, warm cache {warm:.2f} s "

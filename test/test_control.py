@@ -8,7 +8,7 @@ from conftest import PLATES, load_validation, print_table
 
 from vscl_rig.errors import ModelError, ModelFileError
 from vscl_rig.model import control_design as cd
-from vscl_rig.model.build import BuildOptions, _critical, build_plant_model, rfa_flutter_speed
+from vscl_rig.model.build import BuildOptions, _critical, build_with_report, rfa_flutter_speed
 from vscl_rig.model.closedloop import recoverable_disturbance_m, simulate
 from vscl_rig.model.config import load_plate_config
 from vscl_rig.model.flutter import flutter_analysis
@@ -22,7 +22,7 @@ SPEEDS = np.arange(30.0, 320.0 + 1e-9, 5.0)
 
 @pytest.fixture(scope="module")
 def bkwd1_plant():
-    return build_plant_model(PLATES / "bkwd1.yaml", BuildOptions(speeds_m_s=SPEEDS))
+    return build_with_report(PLATES / "bkwd1.yaml", BuildOptions(speeds_m_s=SPEEDS))
 
 
 def _rate_matches(case, closed: bool) -> None:

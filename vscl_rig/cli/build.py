@@ -27,7 +27,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from vscl_rig.model.build import BuildOptions, build_plant_model
+    from vscl_rig.model.build import BuildOptions, build_with_report
     from vscl_rig.model.modelfile import save_plant_model
 
     config = load_plate_config(resolve_plate(args.plate))
@@ -44,7 +44,7 @@ def run(args: argparse.Namespace) -> int:
     if out.suffix != ".npz":
         raise InputError(f"-o/--output: the model file must end in .npz, got {str(out)!r}")
     with step(f"building the plant model of {config.name}", quiet=args.json):
-        plant, report = build_plant_model(config, options, progress=lambda m: progress(m, args.json))
+        plant, report = build_with_report(config, options, progress=lambda m: progress(m, args.json))
     sha = save_plant_model(plant, out)
     result = {
         "path": str(out),

@@ -32,7 +32,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from vscl_rig.model.build import BuildOptions, _critical, build_plant_model
+    from vscl_rig.model.build import BuildOptions, _critical, build_with_report
     from vscl_rig.model.flutter_control import envelope_rate, frozen_k_case
     from vscl_rig.model.statespace import ModalModel
 
@@ -47,7 +47,7 @@ def run(args: argparse.Namespace) -> int:
     if args.speed < lo:
         raise InputError(f"--speed {args.speed} m/s is below the model's lowest airspeed {lo} m/s")
     with step(f"plant model of {config.name}", quiet=args.json):
-        plant, report = build_plant_model(config, options, progress=lambda m: progress(m, args.json))
+        plant, report = build_with_report(config, options, progress=lambda m: progress(m, args.json))
     fa = report.flutter
     gaf, pk = fa.gaf, fa.result
     mode, k_crit = _critical(pk, args.speed)

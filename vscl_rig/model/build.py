@@ -117,8 +117,14 @@ def separation_poles(plant: PlantModel, design: dict, airspeed_m_s: float) -> np
 
 
 def build_plant_model(config: PlateConfig | str | Path, options: BuildOptions | None = None,
+                      progress=None) -> PlantModel:
+    """Everything the rig needs for one plate (see module docstring); see :func:`build_with_report`."""
+    return build_with_report(config, options, progress)[0]
+
+
+def build_with_report(config: PlateConfig | str | Path, options: BuildOptions | None = None,
                       progress=None) -> tuple[PlantModel, BuildReport]:
-    """Everything the rig needs for one plate (see module docstring).
+    """Everything the rig needs for one plate (see module docstring), and the build's report.
 
     Parameters
     ----------
