@@ -120,22 +120,22 @@ def _left_eigenvectors(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return vals, vecs.conj()
 
 
-def require_controllable(A, B, what: str = "system") -> RankReport:
-    rep = pbh_controllability(A, B)
+def _require(rep: RankReport, what: str, property_name: str) -> RankReport:
     if not rep.passed:
         bad = rep.eigenvalues[np.argmin(rep.mu)]
-        raise ModelError(f"{what} is not controllable: eigenvalue {bad:.4g} has PBH measure {rep.mu.min():.3g} "
+        raise ModelError(f"{what} is not {property_name}: eigenvalue {bad:.4g} has PBH measure {rep.mu.min():.3g} "
                          f"< {PBH_TOL:g} ({rep.summary()})")
     return rep
+
+
+def require_controllable(A, B, what: str = "system") -> RankReport:
+    """PBH controllability or a :class:`ModelError` naming the uncontrollable eigenvalue."""
+    return _require(pbh_controllability(A, B), what, "controllable")
 
 
 def require_observable(A, C, what: str = "system") -> RankReport:
-    rep = pbh_observability(A, C)
-    if not rep.passed:
-        bad = rep.eigenvalues[np.argmin(rep.mu)]
-        raise ModelError(f"{what} is not observable: eigenvalue {bad:.4g} has PBH measure {rep.mu.min():.3g} "
-                         f"< {PBH_TOL:g} ({rep.summary()})")
-    return rep
+    """PBH observability or a :class:`ModelError` naming the unobservable eigenvalue."""
+    return _require(pbh_observability(A, C), what, "observable")
 
 
 def place_gain(A: np.ndarray, B: np.ndarray, poles: np.ndarray, check_tol: float = 1e-4) -> np.ndarray:
