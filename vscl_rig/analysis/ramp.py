@@ -171,7 +171,8 @@ def find_trip(signals: RampSignals) -> tuple[float | None, float | None, str]:
     """(trip time s, trip airspeed m/s, source) of the safety trip, or (None, None, "none").
 
     Sources, in order: a /diagnostics status with key ``tripped`` true (airspeed from key
-    ``trip_airspeed_m_s`` or ``airspeed_m_s``, else the tunnel airspeed then) or a WARN/ERROR status
+    ``trip_airspeed_m_s`` or ``airspeed_m_s``, else the tunnel airspeed then; time from ``trip_time_s``
+    or the stamp; as the tunnel node publishes them) or a WARN/ERROR status
     whose message mentions a trip; ``airspeed_rampdown``: the airspeed falls from its maximum by more
     than 2 % while the tip amplitude there is near its record maximum; ``last_sample``: the tip amplitude
     peaks at the end of the record (the rig stopped on growth): the airspeed at the last sample.
@@ -180,6 +181,10 @@ def find_trip(signals: RampSignals) -> tuple[float | None, float | None, str]:
         tripped = str(values.get("tripped", "")).strip().lower() in ("true", "1", "yes")
         text = message.lower()
         if tripped or (level >= 1 and "trip" in text and "reset" not in text and "not trip" not in text):
+            try:
+                t = float(values["trip_time_s"])
+            except (KeyError, ValueError):
+                pass
             for key in ("trip_airspeed_m_s", "airspeed_m_s"):
                 try:
                     return t, float(values[key]), "diagnostics"
