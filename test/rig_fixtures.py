@@ -95,3 +95,169 @@ def build_synthetic_model() -> PlantModel:
     model.flutter_speed_m_s = flutter_speed(model)
     model.schedule = design_schedule(model, np.linspace(50.0, 300.0, 26))
     return model
+
+
+# ================================================================================================
+# Real-process ROS helpers
+
+import itertools  # noqa: E402
+import os  # noqa: E402
+import signal  # noqa: E402
+import subprocess  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+REPO = Path(__file__).resolve().parents[1]
+_domain_counter = itertools.count()
+
+
+def allocate_domain_id() -> int:
+    """A ROS_DOMAIN_ID for one test: domain_coordinator if installed, else from the pid (1..100)."""
+    try:
+        import domain_coordinator  # noqa: F401 - not installed on these machines
+
+        return int(next(iter(domain_coordinator.domain_id())))
+    except Exception:  # noqa: BLE001 - fall back to a pid-derived id
+        return 1 + (os.getpid() * 7 + 13 * next(_domain_counter)) % 100
+
+
+def ros_environment(domain_id: int) -> dict[str, str]:
+    env = dict(os.environ)
+    env.update({"ROS_DOMAIN_ID": str(domain_id), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
+                "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "PYTHONUNBUFFERED": "1"})
+    return env
+
+
+def stop_process(proc: subprocess.Popen, sigint_wait_s: float = 5.0) -> int:
+    """SIGINT, wait, SIGTERM, wait, SIGKILL (ros2_notes); return the exit code."""
+    for sig, wait_s in ((signal.SIGINT, sigint_wait_s), (signal.SIGTERM, 3.0), (signal.SIGKILL, 5.0)):
+        if proc.poll() is not None:
+            break
+        proc.send_signal(sig)
+        try:
+            proc.wait(timeout=wait_s)
+        except subprocess.TimeoutExpired:
+            pass
+    return proc.returncode
+
+
+class Probe:
+    """An in-test rclpy node in its own context and domain, recording messages of chosen topics.
+
+    Parameters
+    ----------
+    domain_id : int
+    topic_names : list of str
+        Topics of ``vscl_rig.rig.topics.TOPICS`` to subscribe to (with their documented QoS).
+    """
+
+    def __init__(self, domain_id: int, topic_names: list[str]):
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.signals import SignalHandlerOptions
+
+        from vscl_rig.rig import topics
+
+        os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+        self._rclpy = rclpy
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, domain_id=domain_id, signal_handler_options=SignalHandlerOptions.NO)
+        self.node = rclpy.create_node(f"probe_{os.getpid()}", context=self.context)
+        self.messages: dict[str, list] = {name: [] for name in topic_names}
+        self.diagnostics: dict[str, dict[str, str]] = {}
+        for name in topic_names:
+            topics.create_subscription(self.node, name, self._recorder(name))
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+
+    def _recorder(self, name):
+        def callback(msg):
+            self.messages[name].append(msg)
+            if name == "/diagnostics":
+                for s in msg.status:
+                    values = {kv.key: kv.value for kv in s.values}
+                    values["_message"] = s.message
+                    values["_level"] = str(s.level[0] if isinstance(s.level, bytes) else s.level)
+                    self.diagnostics[s.name.split("/", 1)[-1]] = values
+
+        return callback
+
+    def spin(self, duration_s: float) -> None:
+        end = time.monotonic() + duration_s
+        while time.monotonic() < end:
+            self.executor.spin_once(timeout_sec=0.05)
+
+    def wait_for(self, condition, timeout_s: float, processes: dict | None = None) -> bool:
+        """Spin until ``condition()``; fail early if one of ``processes`` died."""
+        end = time.monotonic() + timeout_s
+        while time.monotonic() < end:
+            if condition():
+                return True
+            if processes:
+                dead = {n: p.returncode for n, p in processes.items() if p.poll() is not None}
+                if dead:
+                    raise AssertionError(f"node process(es) died: {dead}")
+            self.executor.spin_once(timeout_sec=0.05)
+        return condition()
+
+    def diag(self, node: str, key: str, default=None):
+        return self.diagnostics.get(node, {}).get(key, default)
+
+    def close(self) -> None:
+        self.executor.shutdown(timeout_sec=0.5)
+        self.node.destroy_node()
+        self._rclpy.try_shutdown(context=self.context)
+
+
+def write_profile(path: Path, initial_m_s: float, segments: list[dict]) -> Path:
+    import yaml
+
+    path.write_text(yaml.safe_dump({"initial_airspeed_m_s": float(initial_m_s), "segments": segments}))
+    return path
+
+
+def run_rig_cli(args: list[str], env: dict[str, str], timeout_s: float) -> tuple[int, dict, str]:
+    """Run ``vscl-rig up ... --json`` as a process; return (exit code, result, stderr)."""
+    import json
+
+    proc = subprocess.run([sys.executable, "-m", "vscl_rig.cli", "up", *args, "--json"], env=env,
+                          capture_output=True, text=True, timeout=timeout_s, cwd=REPO)
+    try:
+        result = json.loads(proc.stdout)
+    except json.JSONDecodeError:
+        result = {}
+    return proc.returncode, result, proc.stderr
+
+
+# ================================================================================================
+# The model the acceptance tests run, and the numbers of their scenarios.
+
+#: One-line switch: "bkwd1" (built by ``vscl_rig.model.build``, issue 4) or "synthetic" (this file).
+RIG_MODEL = os.environ.get("VSCL_RIG_TEST_MODEL", "bkwd1")
+
+#: Scenario numbers per model (issue 5). The disturbances are the rig's defaults (plant params):
+#: a flutter-mode initial tip displacement plus white tip-force noise of 1 N rms (seeded).
+SCENARIOS = {
+    "bkwd1": dict(rate_hz=1000.0, open_loop_start_m_s=150.0, open_loop_end_m_s=240.0,
+                  closed_loop_start_m_s=150.0, ramp_rate_m_s2=2.0, default_disturbance_m=0.001,
+                  tip_noise_rms_n=1.0, big_disturbance_m=0.005, closed_loop_tip_bound_m=0.002),
+    "synthetic": dict(rate_hz=1000.0, open_loop_start_m_s=205.0, open_loop_end_m_s=240.0,
+                      closed_loop_start_m_s=215.0, ramp_rate_m_s2=2.0, default_disturbance_m=0.001,
+                      tip_noise_rms_n=1.0, big_disturbance_m=0.005, closed_loop_tip_bound_m=0.002),
+}
+
+
+def build_rig_model(directory: Path) -> tuple[Path, PlantModel]:
+    """Write the acceptance tests' model file into ``directory``; return (path, model)."""
+    from vscl_rig.model.modelfile import load_plant_model, save_plant_model
+
+    path = Path(directory) / f"{RIG_MODEL}.npz"
+    if RIG_MODEL == "synthetic":
+        model = build_synthetic_model()
+    else:
+        from vscl_rig.model.build import build_plant_model
+
+        model = build_plant_model(REPO / "config" / "plates" / f"{RIG_MODEL}.yaml")
+    save_plant_model(model, path)
+    return path, load_plant_model(path)

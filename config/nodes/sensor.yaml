@@ -7,12 +7,12 @@
     # sample rate in simulation time, Hz (0 = every plant step; lockstep needs 0)
     sample_rate_hz: 0.0
     # white measurement noise, rms V (run time: yes)
-    noise_rms_v: 0.001
+    noise_rms_v: 0.005
     # seed of the measurement noise (numpy default_rng)
     noise_seed: 2
-    # ADC resolution (one least significant bit), V (0 = none)
-    adc_lsb_v: 0.0003
-    # ADC input range +/-, V (clipped)
-    adc_range_v: 10.0
+    # ADC resolution (one least significant bit), V (0 = none); default: 16 bit over +/-100 V
+    adc_lsb_v: 0.003
+    # ADC input range +/-, V (clipped; bkwd1: about 7 V per mm of flutter-mode tip displacement)
+    adc_range_v: 100.0
     # lockstep graph (sample every plant step)
     lockstep: false

@@ -76,6 +76,15 @@ def format_param(value: Any) -> str:
     return str(value)
 
 
+def child_environment() -> dict[str, str]:
+    """The nodes' environment: ours, with one BLAS thread (see :mod:`vscl_rig.rig`)."""
+    env = dict(os.environ)
+    for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        env.setdefault(var, "1")
+    env.setdefault("PYTHONUNBUFFERED", "1")
+    return env
+
+
 def _set_pdeathsig() -> None:  # runs in the child between fork and exec
     try:
         ctypes.CDLL(None).prctl(1, signal.SIGTERM, 0, 0, 0)  # PR_SET_PDEATHSIG
@@ -233,7 +242,7 @@ class RigLauncher:
             self._logs[name] = log
             self.processes[name] = subprocess.Popen(
                 self.command(name), stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                start_new_session=True, preexec_fn=_set_pdeathsig)
+                start_new_session=True, preexec_fn=_set_pdeathsig, env=child_environment())
 
     def dead_nodes(self) -> dict[str, int]:
         return {n: p.returncode for n, p in self.processes.items() if p.poll() is not None}

@@ -135,6 +135,10 @@ def run_node(node_factory: Callable[[], RigNode], prog: str, args: list[str] | N
     except VsclError as exc:
         print(f"{prog}: error: {exc}", file=sys.stderr, flush=True)
         return 2
+    except Exception:
+        if not rclpy.ok():  # rclpy raises from a take/wait interrupted by the shutdown: a clean stop
+            return 0
+        raise
     finally:
         if node is not None:
             try:

@@ -166,11 +166,12 @@ SENSOR_PARAMS = [
     ParamSpec("model_file", "", "plant model file (sensor matrix Cs); required"),
     ParamSpec("sample_rate_hz", 0.0, "sample rate in simulation time, Hz (0 = every plant step; "
               "lockstep needs 0)", non_negative),
-    ParamSpec("noise_rms_v", 0.001, "white measurement noise, rms V", non_negative, runtime=True),
+    ParamSpec("noise_rms_v", 0.005, "white measurement noise, rms V", non_negative, runtime=True),
     ParamSpec("noise_seed", 2, "seed of the measurement noise (numpy default_rng)"),
-    ParamSpec("adc_lsb_v", 0.0003, "ADC resolution (one least significant bit), V (0 = none)",
-              non_negative),
-    ParamSpec("adc_range_v", 10.0, "ADC input range +/-, V (clipped)", positive),
+    ParamSpec("adc_lsb_v", 0.003, "ADC resolution (one least significant bit), V (0 = none); "
+              "default: 16 bit over +/-100 V", non_negative),
+    ParamSpec("adc_range_v", 100.0, "ADC input range +/-, V (clipped; bkwd1: about 7 V per mm of "
+              "flutter-mode tip displacement)", positive),
     ParamSpec("lockstep", False, "lockstep graph (sample every plant step)"),
 ]
 

@@ -1,0 +1,318 @@
+"""ROS-free rig logic: plant stepper, deadlines, tunnel profiles and trip, sensor, controller, params."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+from rig_fixtures import build_synthetic_model
+
+from vscl_rig.errors import ConfigError, ModelError
+from vscl_rig.rig.core import params as P
+from vscl_rig.rig.core.controller_law import ObserverController, Watchdog
+from vscl_rig.rig.core.plant_sim import HeldCommand, PlantSimulator, critical_mode_state, initial_state
+from vscl_rig.rig.core.sensor_model import SampleClock, SensorModel
+from vscl_rig.rig.core.timing import DeadlineClock, TimingStats
+from vscl_rig.rig.core.tunnel_logic import AirspeedProfile, TunnelLogic, load_profile
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def model():
+    return build_synthetic_model()
+
+
+# ---------------------------------------------------------------------------------------- plant
+def test_plant_step_equals_model_discretisation(model):
+    """One step is x+ = Ad x + Bd [v; F] with (Ad, Bd) = model.discrete(V, dt) (exact ZOH)."""
+    sim = PlantSimulator(model, 1000.0, airspeed_quantum_m_s=0.0)
+    rng = np.random.default_rng(5)
+    x = rng.standard_normal(model.n_states) * 1e-4
+    sim.set_initial_state(x)
+    sim.set_airspeed(180.0)
+    sim.set_actuator_voltages([300.0])
+    sim.tip_force_n = 0.7
+    sim.step()
+    Ad, Bd = model.discrete(180.0, 1e-3)
+    expected = Ad @ x + Bd @ np.array([300.0, 0.7])
+    np.testing.assert_allclose(sim.x, expected, rtol=1e-13, atol=1e-18)
+    assert sim.time_ns == 1_000_000
+
+
+def test_plant_cache_quantises_airspeed(model):
+    sim = PlantSimulator(model, 1000.0, airspeed_quantum_m_s=0.01)
+    for v in np.linspace(180.0, 180.004, 9):  # all round to 180.00
+        sim.set_airspeed(v)
+        sim.step()
+    assert sim.discretisations == 1
+    sim.set_airspeed(180.02)
+    sim.step()
+    assert sim.discretisations == 2
+
+
+def test_plant_clamps_airspeed_outside_range(model):
+    lo, hi = model.airspeed_range_m_s
+    sim = PlantSimulator(model, 1000.0)
+    rep = sim.set_airspeed(hi + 50.0)
+    assert rep.clamped and rep.applied_m_s == hi and sim.clamp_count == 1
+    rep = sim.set_airspeed(lo - 10.0)
+    assert rep.clamped and rep.applied_m_s == lo
+    rep = sim.set_airspeed(float("nan"))
+    assert rep.clamped and rep.applied_m_s == lo  # refused: kept the previous one
+    rep = sim.set_airspeed(0.5 * (lo + hi))
+    assert not rep.clamped and sim.clamp_count == 3
+
+
+def test_plant_divergence_guard_never_stores_nan(model):
+    """Far above the flutter speed the state grows until the guard freezes it: no NaN/Inf ever."""
+    sim = PlantSimulator(model, 1000.0, divergence_limit_m=0.5)
+    sim.set_initial_state(initial_state(model, "flutter", 0.01))
+    sim.set_airspeed(model.airspeed_range_m_s[1])
+    for _ in range(20000):
+        sim.step()
+        assert np.all(np.isfinite(sim.x))
+        if sim.diverged:
+            break
+    assert sim.diverged and "divergence_limit_m" in sim.divergence_reason
+    frozen = sim.x.copy()
+    sim.step()
+    np.testing.assert_array_equal(sim.x, frozen)
+    assert abs(sim.tip_displacement_m) <= 0.5
+
+
+def test_plant_refuses_bad_commands(model):
+    sim = PlantSimulator(model, 1000.0)
+    with pytest.raises(ModelError, match="not finite"):
+        sim.set_actuator_voltages([float("inf")])
+    with pytest.raises(ModelError, match="actuators"):
+        sim.set_actuator_voltages([1.0, 2.0])
+
+
+def test_impulse_is_velocity_jump(model):
+    sim = PlantSimulator(model, 1000.0, airspeed_quantum_m_s=0.0)
+    sim.set_airspeed(150.0)
+    sim.apply_impulse(0.01)
+    sim.step()
+    Ad, _ = model.discrete(150.0, 1e-3)
+    np.testing.assert_allclose(sim.x, Ad @ (model.input_matrix()[:, -1] * 0.01), rtol=1e-12)
+
+
+def test_noise_sequence_is_seeded(model):
+    def run(rms):
+        sim = PlantSimulator(model, 1000.0, tip_force_noise_rms_n=rms, noise_seed=3)
+        sim.set_airspeed(150.0)
+        for _ in range(50):
+            sim.step()
+        return sim.x.copy()
+
+    np.testing.assert_array_equal(run(1.0), run(1.0))
+    assert not np.allclose(run(1.0), run(0.0))
+
+
+def test_initial_disturbance_shapes(model):
+    for shape in ("flutter", "mode1", "mode2"):
+        x = initial_state(model, shape, 0.002)
+        assert model.output_matrix()[0] @ x == pytest.approx(0.002)
+    assert not np.any(initial_state(model, "none", 0.002))
+    with pytest.raises(ModelError, match="mode7"):
+        initial_state(model, "mode7", 0.001)
+    # the flutter shape is the eigenvector whose eigenvalue crosses into the right half-plane
+    x = critical_mode_state(model, model.flutter_speed_m_s)
+    assert np.all(np.isfinite(x))
+
+
+def test_held_command_goes_stale():
+    cmd = HeldCommand(1, timeout_s=0.05)
+    v, stale = cmd.value(0.0)
+    assert stale and v[0] == 0
+    cmd.update([500.0], now_s=1.0)
+    assert cmd.value(1.04) == (pytest.approx([500.0]), False)
+    v, stale = cmd.value(1.06)
+    assert stale and v[0] == 0.0 and cmd.stale_events == 1
+
+
+# ---------------------------------------------------------------------------------------- timing
+def test_deadline_clock_counts_missed_steps():
+    clock = DeadlineClock(1_000_000, start_ns=0)
+    stats = TimingStats()
+    assert clock.due_steps(999_999) == 0
+    n = clock.due_steps(1_000_050)
+    stats.record_wake(1_000_050, clock.next_deadline_ns(), n)
+    clock.advance(n)
+    assert n == 1 and stats.overruns == 0
+    n = clock.due_steps(41_500_000)  # a 40 ms stall: 40 steps due at once
+    stats.record_wake(41_500_000, clock.next_deadline_ns(), n)
+    clock.advance(n)
+    assert n == 40 and stats.overruns == 39 and clock.steps_done == 41
+    assert stats.summary()["longest_gap_ms"] == pytest.approx(40.49995)
+
+
+# ---------------------------------------------------------------------------------------- tunnel
+def _write(tmp_path, data) -> Path:
+    path = tmp_path / "profile.yaml"
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+def test_profile_segments(tmp_path):
+    v0, hold_s, v1, rate, v2 = 150.0, 1.0, 160.0, 2.0, 120.0
+    prof = load_profile(_write(tmp_path, {"initial_airspeed_m_s": v0, "segments": [
+        {"hold": {"duration_s": hold_s}}, {"ramp": {"to_m_s": v1, "rate_m_s2": rate}},
+        {"step": {"to_m_s": v2}}, {"hold": {"duration_s": 0.5}}]}))
+    ramp_s = (v1 - v0) / rate
+    assert prof.airspeed_at(0.0) == v0
+    assert prof.airspeed_at(hold_s) == v0
+    assert prof.airspeed_at(hold_s + 0.5 * ramp_s) == pytest.approx(0.5 * (v0 + v1))
+    assert prof.airspeed_at(hold_s + ramp_s + 1e-9) == v2
+    assert prof.duration_s == pytest.approx(hold_s + ramp_s + 0.5)
+    assert not prof.is_complete(prof.duration_s - 1e-6) and prof.is_complete(prof.duration_s)
+
+
+@pytest.mark.parametrize("segments, message", [
+    ([{"ramp": {"to_m_s": 200.0, "rate_m_s2": -1.0}}], r"segments\[0\].ramp.rate_m_s2=-1.0: must be > 0"),
+    ([{"glide": {"to_m_s": 1.0}}], "segment kind 'glide'"),
+    ([{"hold": {"duration_s": "long"}}], r"segments\[0\].hold.duration_s='long'"),
+    ([{"step": {}}], r"segments\[0\].step"),
+    ([], "non-empty"),
+])
+def test_profile_errors_name_the_field(tmp_path, segments, message):
+    with pytest.raises(ConfigError, match=message):
+        load_profile(_write(tmp_path, {"initial_airspeed_m_s": 150.0, "segments": segments}))
+
+
+def test_shipped_profiles_load():
+    files = sorted((REPO / "config" / "profiles").glob("*.yaml"))
+    assert files
+    for f in files:
+        assert load_profile(f).duration_s > 0
+
+
+def test_tunnel_trip_latch_ramp_down_and_reset():
+    prof = AirspeedProfile(200.0, [{"ramp": {"to_m_s": 240.0, "rate_m_s2": 2.0}}])
+    tl = TunnelLogic(prof, trip_amplitude_m=0.01, trip_ramp_rate_m_s2=20.0, safe_airspeed_m_s=100.0)
+    dt = 0.01
+    t = 0.0
+    for _ in range(100):
+        tl.observe_tip(t, 0.001)
+        tl.update(t)
+        t += dt
+    v_before = tl.airspeed_m_s
+    tl.observe_tip(t, -0.02)  # over the limit
+    assert tl.tripped and tl.trip_airspeed_m_s == v_before
+    tl.command_setpoint(230.0)
+    assert "ignored" in tl.last_message
+    speeds = []
+    while not tl.complete:
+        t += dt
+        speeds.append(tl.update(t))
+        tl.observe_tip(t, 0.0)
+    assert np.all(np.diff(speeds) <= 0) and speeds[-1] == 100.0
+    assert np.max(np.abs(np.diff(speeds))) <= 20.0 * dt + 1e-12
+    assert tl.tripped  # still latched at the safe speed
+    assert tl.reset_trip() and not tl.tripped and tl.mode == "setpoint"
+
+
+def test_tunnel_setpoint_rate_limit():
+    tl = TunnelLogic(None, initial_airspeed_m_s=100.0, setpoint_rate_m_s2=5.0, max_airspeed_m_s=300.0)
+    tl.update(0.0)
+    tl.command_setpoint(500.0)
+    assert "clamped" in tl.last_message and tl.setpoint_m_s == 300.0
+    v = [tl.update(0.1 * k) for k in range(1, 11)]
+    np.testing.assert_allclose(np.diff([100.0] + v), 0.5)
+
+
+# ---------------------------------------------------------------------------------------- sensor
+def test_sensor_quantisation_noise_and_clipping(model):
+    q = np.array([1e-3, -2e-4])
+    exact = model.sensor_output @ q
+    s = SensorModel(model.sensor_output, 0.0, adc_lsb_v=0.01, adc_range_v=10.0)
+    y = s.sample(q)
+    assert abs(y[0] - exact[0]) <= 0.005 and np.allclose(y / 0.01, np.round(y / 0.01))
+    a = SensorModel(model.sensor_output, 0.05, noise_seed=9)
+    b = SensorModel(model.sensor_output, 0.05, noise_seed=9)
+    ya = np.array([a.sample(q) for _ in range(2000)])
+    np.testing.assert_array_equal(ya, np.array([b.sample(q) for _ in range(2000)]))
+    assert np.std(ya[:, 0] - exact[0]) == pytest.approx(0.05, rel=0.1)
+    c = SensorModel(model.sensor_output, 0.0, adc_range_v=0.1)
+    assert abs(c.sample(q * 100)[0]) == 0.1 and c.clipped_samples == 1
+
+
+def test_sample_clock_decimates_in_simulation_time():
+    clock = SampleClock(250.0)  # every 4th of 1 kHz
+    taken = [k for k in range(20) if clock.due(k * 1_000_000)]
+    assert taken == [0, 4, 8, 12, 16]
+    every = SampleClock(0.0)
+    assert [every.due(t) for t in (0, 1, 1, 2)] == [True, True, False, True]
+
+
+# ---------------------------------------------------------------------------------------- controller
+def test_controller_saturates_and_stabilises_above_flutter(model):
+    """Offline loop (core plant + core controller) at 1.1 x flutter: bounded, |u| <= limit."""
+    v = 1.1 * model.flutter_speed_m_s
+    limit = 1000.0
+    sim = PlantSimulator(model, 1000.0)
+    sim.set_initial_state(initial_state(model, "flutter", 0.001))
+    sim.set_airspeed(v)
+    law = ObserverController(model.schedule, voltage_limit_v=limit)
+    sensor = SensorModel(model.sensor_output)
+    u_max = 0.0
+    for _ in range(3000):
+        u = law.update(sim.time_ns, sensor.sample(sim.q), v)
+        u_max = max(u_max, float(np.max(np.abs(u))))
+        sim.set_actuator_voltages(u)
+        sim.step()
+    assert u_max <= limit and law.saturated_samples > 0  # the disturbance saturates the actuator
+    assert not sim.diverged and abs(sim.tip_displacement_m) < 1e-4
+    # the same open loop grows
+    ol = PlantSimulator(model, 1000.0)
+    ol.set_initial_state(initial_state(model, "flutter", 0.001))
+    ol.set_airspeed(v)
+    for _ in range(3000):
+        ol.step()
+    assert ol.max_abs_tip_m > 10 * 0.001 or ol.diverged
+
+
+def test_controller_disabled_commands_zero(model):
+    law = ObserverController(model.schedule)
+    for k in range(10):
+        u = law.update(k * 1_000_000, [1.0], 200.0, enabled=False)
+        assert np.all(u == 0)
+    assert np.any(law.x_hat != 0)  # the observer kept running
+
+
+def test_watchdog():
+    w = Watchdog(0.1)
+    assert not w.check(5.0)  # never before the first sample
+    w.feed(1.0)
+    assert not w.check(1.05) and w.check(1.2) and w.expirations == 1
+    w.feed(1.3)
+    assert not w.check(1.31)
+
+
+# ---------------------------------------------------------------------------------------- params
+def test_params_validation_names_parameter_and_value():
+    with pytest.raises(ConfigError, match=r"plant.rate_hz=-5.0: must be > 0"):
+        P.validate_params(P.PLANT_PARAMS, {"rate_hz": -5.0}, "plant")
+    with pytest.raises(ConfigError, match=r"plant.lockstep='yes': expected a bool"):
+        P.validate_params(P.PLANT_PARAMS, {"lockstep": "yes"}, "plant")
+    with pytest.raises(ConfigError, match="initial_disturbance_shape='wobble'"):
+        P.validate_params(P.PLANT_PARAMS, {"initial_disturbance_shape": "wobble"}, "plant")
+    assert P.validate_params(P.PLANT_PARAMS, {"rate_hz": 500}, "plant")["rate_hz"] == 500.0
+    with pytest.raises(ConfigError, match="cannot be changed at run time"):
+        P.check_runtime_change(P.PLANT_PARAMS, "rate_hz", 10.0, "plant")
+    assert P.check_runtime_change(P.CONTROLLER_PARAMS, "enabled", False, "controller") is False
+    assert not math.isnan(P.check_runtime_change(P.TUNNEL_PARAMS, "trip_amplitude_m", 0.02, "tunnel"))
+
+
+def test_node_param_files_match_specs():
+    """config/nodes/<node>.yaml lists every parameter with its documented default, in /** form."""
+    for node, specs in P.NODE_PARAMS.items():
+        data = yaml.safe_load((REPO / "config" / "nodes" / f"{node}.yaml").read_text())
+        values = data["/**"]["ros__parameters"]
+        assert set(values) == {s.name for s in specs}, node
+        typed = P.validate_params(specs, values, node)
+        assert typed == {s.name: s.default for s in specs}, node
