@@ -145,3 +145,18 @@ def test_structural_mode_count_sensitivity(side):
                 [[n, c.type, c.mode, c.speed_m_s, c.frequency_hz] for n, c in found.items()])
     assert found[4].type == found[6].type and found[4].mode == found[6].mode
     assert abs(found[6].speed_m_s - found[4].speed_m_s) < 0.02 * found[4].speed_m_s
+
+
+def test_frozen_k_models_at_the_published_points(runs):
+    """The source's time-response check (backward plate, frozen-k model of SPEC 6): at 175 m/s, k = 0.29
+    a disturbance decays, at 200 m/s, k = 0.2325 it grows. Eigenvalues of A_a(V, k) say the same."""
+    from vscl_rig.model.flutter import frozen_k_state_matrix
+
+    analysis = runs["backward"]
+    lam, gaf = analysis.structural_model.modal_stiffness, analysis.gaf
+    rows = []
+    for V, k, grows in ((175.0, 0.29, False), (200.0, 0.2325, True)):
+        eig = np.linalg.eigvals(frozen_k_state_matrix(lam, gaf.at(k), V, k, 1.225, gaf.reference_chord_m))
+        rows.append([V, k, "grows" if grows else "decays", float(eig.real.max())])
+        assert (eig.real.max() > 0) == grows
+    print_table("frozen-k model, backward plate", ["V m/s", "k", "published", "max Re(p)"], rows)
