@@ -296,6 +296,11 @@ def read_bag(path: str | os.PathLike, topics: Iterable[str] | None = None) -> Ba
         first_error = exc
     if storage_file.suffix != ".mcap":
         raise BagError(f"bag {str(path)!r} is unreadable ({first_error})")
+    with open(storage_file, "rb") as f:
+        f.seek(max(0, storage_file.stat().st_size - len(MCAP_MAGIC)))
+        complete_file = f.read() == MCAP_MAGIC
+    if complete_file:  # it has its footer: damaged, not truncated -- do not silently read a part
+        raise BagError(f"bag {str(path)!r} is corrupted ({first_error})")
     # Truncated MCAP (no footer): recover the complete chunks.
     bag = BagContents(path=path, topics={}, recovered=True)
     with tempfile.TemporaryDirectory(prefix="vscl_rig_bag_") as tmp:
@@ -310,6 +315,9 @@ def read_bag(path: str | os.PathLike, topics: Iterable[str] | None = None) -> Ba
                 f"bag {str(path)!r} is corrupted ({first_error}; recovery failed: {exc})"
             ) from None
     n = sum(t.count for t in bag.topics.values())
+    if n == 0:
+        raise BagError(f"bag {str(path)!r} is truncated or corrupted: no complete chunk could be recovered "
+                       f"({first_error})")
     bag.notes.append(
         f"{storage_file.name} has no MCAP footer (recorder killed?): recovered {n} messages up to the "
         f"last complete chunk, dropped {dropped} trailing bytes"
