@@ -311,7 +311,9 @@ def test_params_validation_names_parameter_and_value():
 def test_node_param_files_match_specs():
     """config/nodes/<node>.yaml lists every parameter with its documented default, in /** form."""
     for node, specs in P.NODE_PARAMS.items():
-        data = yaml.safe_load((REPO / "config" / "nodes" / f"{node}.yaml").read_text())
+        text = (REPO / "config" / "nodes" / f"{node}.yaml").read_text()
+        assert text == P.params_file_text(node), f"regenerate config/nodes/{node}.yaml"
+        data = yaml.safe_load(text)
         values = data["/**"]["ros__parameters"]
         assert set(values) == {s.name for s in specs}, node
         typed = P.validate_params(specs, values, node)

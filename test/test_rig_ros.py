@@ -237,7 +237,8 @@ def test_lockstep_equals_offline_simulation(rig_model, domain, tmp_path):
     overrides = {
         "plant": {"rate_hz": SC["rate_hz"], "airspeed_quantum_m_s": 0.0, "noise_seed": noise_seed,
                   "initial_disturbance_m": SC["default_disturbance_m"],
-                  "tip_force_noise_rms_n": SC["tip_noise_rms_n"]},
+                  "tip_force_noise_rms_n": SC["tip_noise_rms_n"],
+                  "start_min_subscribers": 2},  # the sensor and this test's probe
         "sensor": {"noise_rms_v": 0.0, "adc_lsb_v": 0.0, "adc_range_v": 1e9},
         "controller": {"airspeed_quantum_m_s": 0.0},
         "tunnel": {"max_airspeed_m_s": 1e4, "trip_amplitude_m": 100.0}}
@@ -270,7 +271,7 @@ def test_lockstep_equals_offline_simulation(rig_model, domain, tmp_path):
     rel = np.max(np.abs(ros - ref), axis=0) / peak
     _print_table("lockstep vs offline", [("steps compared", len(steps)), ("of", n_steps + 1),
                                          ("max rel. difference per state", np.array2string(rel, precision=2))])
-    assert len(steps) > 0.9 * n_steps
+    assert len(steps) == n_steps + 1
     assert np.max(rel) < 1e-9
 
 

@@ -1,5 +1,5 @@
 # Parameters of the plant node (ROS 2 params-file format; override with --ros-args -p name:=value).
-# Defaults = vscl_rig/rig/core/params.py; `run time: yes` parameters may be changed while it runs.
+# Defaults = vscl_rig/rig/core/params.py (regenerate with params_file_text); 'run time: yes' parameters may be changed while it runs.
 /**:
   ros__parameters:
     # plant model file (.npz from `vscl-rig build`); required
@@ -16,6 +16,8 @@
     lockstep_timeout_s: 1.0
     # lockstep: wall time to wait for the first command
     startup_timeout_s: 60.0
+    # wait until /plant/state has this many subscribers before step 1 (the sensor; +1 per recorder or probe that must not miss the start)
+    start_min_subscribers: 1
     # real-time: a command older than this (wall s) is stale and the actuator voltage goes to zero (run time: yes)
     command_timeout_s: 0.05
     # airspeed resolution of the cached discretisations (0 = exact: rediscretise whenever V changes)

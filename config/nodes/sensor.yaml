@@ -1,5 +1,5 @@
 # Parameters of the sensor node (ROS 2 params-file format; override with --ros-args -p name:=value).
-# Defaults = vscl_rig/rig/core/params.py; `run time: yes` parameters may be changed while it runs.
+# Defaults = vscl_rig/rig/core/params.py (regenerate with params_file_text); 'run time: yes' parameters may be changed while it runs.
 /**:
   ros__parameters:
     # plant model file (sensor matrix Cs); required

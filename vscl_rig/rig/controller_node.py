@@ -5,7 +5,7 @@ Thin shell over :class:`vscl_rig.rig.core.controller_law.ObserverController`. Fo
 at ``voltage_limit_v`` (0 V when ``enabled`` is false; switchable at run time). In lockstep the
 sample at t is processed once the airspeed at t is known, so the schedule is evaluated
 deterministically. Watchdog: no sensor data for ``watchdog_timeout_s`` (wall) -> 0 V is commanded
-and reported on /diagnostics.
+(real time; in lockstep the plant's own timeout acts) and reported on /diagnostics.
 """
 
 from __future__ import annotations
@@ -116,10 +116,13 @@ class ControllerNode(RigNode):
             self.executor_.spin_once(timeout_sec=0.01)
             now = time.perf_counter()
             expired = self.watchdog.check(now)
-            if expired:
-                if not self.watchdog_active:
-                    self.get_logger().warning(f"watchdog: no sensor data for {self.watchdog.timeout_s:g} s: "
-                                              "commanding 0 V")
+            if expired and not self.watchdog_active:
+                self.get_logger().warning(f"watchdog: no sensor data for {self.watchdog.timeout_s:g} s: "
+                                          + ("reported only (lockstep: the plant waits or times out)"
+                                             if self.params["lockstep"] else "commanding 0 V"))
+            if expired and not self.params["lockstep"]:
+                # in lockstep a command must answer one sample: a zero stamped with an old sample
+                # would race the real answer; the plant's lockstep timeout handles the absence
                 self._publish(max(self.last_stamp_ns, 0), np.zeros(self.law.n_actuators))
             self.watchdog_active = expired
             if now >= next_diag:

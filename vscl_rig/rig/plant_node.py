@@ -232,14 +232,15 @@ class PlantNode(RigNode):
         diag = {"next": time.perf_counter(), "t0": time.perf_counter()}
         while rclpy.ok() and self.thread.is_alive():
             self.executor_.spin_once(timeout_sec=0.02)
-            if not self.first_airspeed.is_set():
+            if self.sim.step_index == 0:
                 diag["t0"] = time.perf_counter()
-                self.waiting_for = "airspeed"
+                self.waiting_for = "airspeed" if not self.first_airspeed.is_set() else (
+                    "subscribers" if not self._subscribers_ok() else "")
             self._diagnostics_due(diag)
 
     def _real_time_loop(self) -> None:
         _set_timer_slack_ns(1)
-        while not self.first_airspeed.wait(0.05):
+        while not (self.first_airspeed.wait(0.05) and self._subscribers_ok()):
             if self.stop_event.is_set():
                 return
         self.waiting_for = ""
@@ -267,6 +268,9 @@ class PlantNode(RigNode):
                     self._publish_step()
             clock.advance(due)
 
+    def _subscribers_ok(self) -> bool:
+        return self.state_pub.get_subscription_count() >= self.params["start_min_subscribers"]
+
     def _have_command(self, t_ns: int) -> bool:
         return self.command.stamp_ns is not None and self.command.stamp_ns >= t_ns
 
@@ -287,10 +291,14 @@ class PlantNode(RigNode):
                 self.airspeed_absent = False
             command_ok = self.command_absent or self._have_command(t_ns)
             airspeed_ok = self.airspeed_absent or self._have_airspeed(t_ns)
-            if command_ok and airspeed_ok:
+            subscribers_ok = not first or self._subscribers_ok()
+            if first and subscribers_ok and not self._step0_resent:
+                self._step0_resent = True
+                self._publish_step()  # the subscribers that matched late get step 0 too
+            if command_ok and airspeed_ok and subscribers_ok:
                 return True
             now = time.perf_counter()
-            if now - start > timeout_s:
+            if now - start > timeout_s and subscribers_ok:
                 if not command_ok:
                     self.command_absent = True
                     self.get_logger().warning(
@@ -305,8 +313,8 @@ class PlantNode(RigNode):
             if first and now > next_republish:  # until the graph has matched, re-send step 0
                 next_republish = now + 0.1
                 self._publish_step()
-            self.waiting_for = ",".join(w for w, ok in (("command", command_ok), ("airspeed", airspeed_ok))
-                                        if not ok)
+            self.waiting_for = ",".join(w for w, ok in (("command", command_ok), ("airspeed", airspeed_ok),
+                                                        ("subscribers", subscribers_ok)) if not ok)
             self._diagnostics_due(diag)
             self.executor_.spin_once(timeout_sec=0.05)
             if not rclpy.ok():
@@ -316,6 +324,7 @@ class PlantNode(RigNode):
         p = self.params
         diag = {"next": time.perf_counter(), "t0": time.perf_counter()}
         self.command_absent = self.airspeed_absent = False
+        self._step0_resent = False
         first = True
         self._publish_step()
         while rclpy.ok():

@@ -49,6 +49,20 @@ class ParamSpec:
         return {bool: "bool", int: "int", float: "float", str: "str"}[type(self.default)]
 
 
+def params_file_text(node: str) -> str:
+    """The documented ``config/nodes/<node>.yaml`` (ROS 2 params-file format, ``/**`` wildcard)."""
+    lines = [f"# Parameters of the {node} node (ROS 2 params-file format; override with "
+             "--ros-args -p name:=value).",
+             "# Defaults = vscl_rig/rig/core/params.py (regenerate with params_file_text); "
+             "'run time: yes' parameters may be changed while it runs.", "/**:", "  ros__parameters:"]
+    for spec in NODE_PARAMS[node]:
+        v = spec.default
+        text = ("true" if v else "false") if isinstance(v, bool) else (f'"{v}"' if isinstance(v, str) else repr(v))
+        lines.append(f"    # {spec.description}{' (run time: yes)' if spec.runtime else ''}")
+        lines.append(f"    {spec.name}: {text}")
+    return "\n".join(lines) + "\n"
+
+
 def positive(value) -> str | None:
     return None if value > 0 else "must be > 0"
 
@@ -147,6 +161,8 @@ PLANT_PARAMS = [
     ParamSpec("lockstep_timeout_s", 1.0, "lockstep: wall time to wait for a command/airspeed "
               "before treating it as stale", positive),
     ParamSpec("startup_timeout_s", 60.0, "lockstep: wall time to wait for the first command", positive),
+    ParamSpec("start_min_subscribers", 1, "wait until /plant/state has this many subscribers before "
+              "step 1 (the sensor; +1 per recorder or probe that must not miss the start)", non_negative),
     ParamSpec("command_timeout_s", 0.05, "real-time: a command older than this (wall s) is stale and "
               "the actuator voltage goes to zero", positive, runtime=True),
     ParamSpec("airspeed_quantum_m_s", 0.01, "airspeed resolution of the cached discretisations "
