@@ -170,3 +170,22 @@ def test_refuses_airspeed_outside_model_range(bkwd1_plant):
         plant.state_matrix(plant.airspeed_range_m_s[1] + 1.0)
     with pytest.raises(ModelError):
         plant.state_matrix(float("nan"))
+
+
+def test_lqr_kalman_offset_and_schedule_interpolation(bkwd1_plant):
+    plant, _ = bkwd1_plant
+    sched = plant.schedule
+    V = 1.1 * plant.flutter_speed_m_s
+    A, B, K, L = sched.interpolate(V)
+    C = sched.design_C
+    K_lqr = cd.lqr_gain(A, B)
+    assert np.max(np.linalg.eigvals(A - B @ K_lqr).real) < 0  # LQR stabilises the flutter point too
+    L_kf = cd.observer_gain(A, C, method="kalman", sensor_noise=np.eye(1) * 1e-6)
+    assert np.max(np.linalg.eigvals(A - L_kf @ C).real) < 0
+    N = cd.reference_offset(A, B, C, K)
+    dc = C @ np.linalg.solve(-(A - B @ K), B @ N)  # steady-state sensor output per unit reference
+    np.testing.assert_allclose(dc, np.eye(1), rtol=1e-8)
+    # interpolation returns the design exactly at the scheduled airspeeds and blends linearly between them
+    v0, v1 = sched.airspeeds_m_s[5], sched.airspeeds_m_s[6]
+    np.testing.assert_array_equal(sched.interpolate(v0)[2], sched.K[5])
+    np.testing.assert_allclose(sched.interpolate(0.5 * (v0 + v1))[2], 0.5 * (sched.K[5] + sched.K[6]))

@@ -121,3 +121,39 @@ def test_modal_matrices_shapes_and_signs(bkwd1):
     assert bkwd1.tip_force_modal.shape == (n,)
     assert np.all(np.abs(bkwd1.modal_actuator_input) > 0)
     np.testing.assert_allclose(bkwd1.tip_xy, [0.3608, 0.6], atol=1e-3)  # mid-point of the tip edge
+
+
+def test_cranked_planform_equals_the_single_quadrilateral():
+    """A straight plate given as two stacked segments (shared nodes merged) = the same plate as one quad."""
+    mat = dict(al=dict(E_Pa=70e9, nu=0.3, rho_kg_m3=2700.0))
+    lam = dict(plies=[dict(material="al", thickness_m=0.003, angle_deg=0.0)])
+    quad = [[0, 0], [0.3, 0], [0.5, 0.6], [0.3, 0.6]]
+    single = plate_config_from_dict(dict(name="one", planform=dict(kind="corners", corners_xy_m=quad),
+                                         mesh=dict(nx=6, ny=12), modes=4, materials=mat, laminate=lam))
+    mid_l, mid_r = [0.15, 0.3], [0.4, 0.3]  # the quad's bilinear map at t = 0.5 (straight edges)
+    cranked = plate_config_from_dict(dict(
+        name="two", mesh=dict(nx=6, ny=6), modes=4, materials=mat, laminate=lam,
+        planform=dict(kind="cranked", segments=[dict(corners_xy_m=[quad[0], quad[1], mid_r, mid_l]),
+                                                dict(corners_xy_m=[mid_l, mid_r, quad[2], quad[3]])])))
+    a, b = build_structural_model(single), build_structural_model(cranked)
+    assert a.mesh.n_nodes == b.mesh.n_nodes  # the shared edge's nodes are merged
+    np.testing.assert_allclose(b.frequencies_hz, a.frequencies_hz, rtol=1e-9)
+    np.testing.assert_allclose(b.tip_xy, a.tip_xy)
+    # a genuinely cranked plate (outer segment swept more) builds and is softer than the straight one
+    kinked = plate_config_from_dict(dict(
+        name="kink", mesh=dict(nx=6, ny=6), modes=4, materials=mat, laminate=lam,
+        planform=dict(kind="cranked", segments=[dict(corners_xy_m=[quad[0], quad[1], mid_r, mid_l]),
+                                                dict(corners_xy_m=[mid_l, mid_r, [0.7, 0.6], [0.5, 0.6]])])))
+    assert build_structural_model(kinked).frequencies_hz[0] < a.frequencies_hz[0]
+
+
+def test_bad_element_is_named():
+    from vscl_rig.errors import ModelError
+    from vscl_rig.model.mesh import build_mesh
+
+    quad = np.array([[0, 0], [1, 0], [1, 1], [0, 1.0]])
+    bad = quad.copy()
+    bad[2] = [0.1, 0.1]  # a corner pulled inside: the map folds over
+    with pytest.raises(ModelError, match="element"):
+        build_mesh([bad], 4, [4])
+    assert build_mesh([quad], 4, [4]).n_elements == 16
