@@ -36,6 +36,12 @@ def run(args: argparse.Namespace) -> int:
         model = build_structural_model(config, n_modes=args.modes, mesh=mesh,
                                        include_patches=not args.no_patches, sensor_circuit=args.sensor_circuit)
     chars = model.mode_character()
+    coverage = model.patch_coverage()
+    for name, cov in coverage.items():
+        if not cov["exact"]:
+            progress(f"note: patch {name!r} covers s={cov['covered_s']}, t={cov['covered_t']} on this mesh "
+                     f"(requested s={cov['requested_s']}, t={cov['requested_t']}); choose a mesh aligned with "
+                     "the patch edges for the exact region", quiet)
     plots = {}
     if args.plot:
         from vscl_rig.model.plots import plot_mesh, plot_modes
@@ -59,6 +65,7 @@ def run(args: argparse.Namespace) -> int:
                 "tip_xy_m": model.tip_xy,
                 "actuators": model.actuator_names,
                 "sensors": model.sensor_names,
+                "patch_coverage": coverage,
                 "plots": plots,
             }
         )

@@ -237,25 +237,46 @@ class StructuralModel:
             y = y + np.outer(vec, inv_cap * (vec @ x)) if x.ndim == 2 else y + vec * (inv_cap * (vec @ x))
         return y
 
-    def mode_character(self) -> list[str]:
-        """'bending' or 'torsion' per mode, from the tip-edge deflection (mean vs. twist about mid-chord)."""
-        tip = self.mesh.edge_nodes("tip")
-        s = self.mesh.node_st[tip, 0]
-        w = self.mode_w[tip]
-        out = []
-        for i in range(self.n_modes):
-            coef = np.polyfit(s - 0.5, w[:, i], 1)
-            twist, mean = abs(coef[0]) * 0.5, abs(coef[1])
-            mid = self.mesh.node_st[:, 0] == 0.5
-            order = np.argsort(self.mesh.nodes_xy[mid, 1])
-            wm = self.mode_w[mid][order, i]
-            crossings = int(np.sum(np.diff(np.sign(wm[np.abs(wm) > 1e-6 * np.abs(wm).max()])) != 0))
-            kind = "torsion" if twist > mean else "bending"
-            out.append(f"{kind} ({crossings} node{'s' if crossings != 1 else ''} along span)")
+    def patch_coverage(self) -> dict[str, dict]:
+        """Region each patch actually covers on this mesh (whole elements), against the requested one."""
+        out = {}
+        masks = patch_element_masks(self.config, self.mesh) if self.config.patches else {}
+        for patch in self.config.patches:
+            seg = patch.segment
+            half = np.array([0.5 / self.mesh.nx, 0.5 / self.mesh.ny_per_segment[seg]])
+            centers = self.mesh.element_center_st[masks[patch.name] > 0]
+            lo, hi = (centers - half).min(axis=0), (centers + half).max(axis=0)
+            out[patch.name] = {"requested_s": list(patch.region.s), "requested_t": list(patch.region.t),
+                               "covered_s": [float(lo[0]), float(hi[0])], "covered_t": [float(lo[1]), float(hi[1])],
+                               "exact": bool(np.allclose([lo[0], hi[0]], patch.region.s, atol=1e-9)
+                                             and np.allclose([lo[1], hi[1]], patch.region.t, atol=1e-9))}
         return out
 
-    def shape_function_eval(self, points_xy: np.ndarray, dx: bool = False, component: int = W) -> sp.csr_matrix:
-        """Exact FE interpolation of one nodal DOF component at arbitrary points.
+    def mode_character(self) -> list[str]:
+        """Dominant character per mode, numbered by kind in frequency order: 'bending 1', 'torsion 1', ...
+
+        In-plane when the transverse displacement is small against the in-plane one; otherwise torsion when
+        the twist of the tip edge about its mid-chord exceeds its mean deflection, else bending.
+        """
+        shapes = self.mode_shapes
+        tip = self.mesh.edge_nodes("tip")
+        s_tip = self.mesh.node_st[tip, 0] - 0.5
+        counts: dict[str, int] = {}
+        out = []
+        for i in range(self.n_modes):
+            w = shapes[W::N_DOF_NODE, i]
+            in_plane = np.abs(np.concatenate([shapes[0::N_DOF_NODE, i], shapes[1::N_DOF_NODE, i]])).max()
+            if np.abs(w).max() < 0.1 * in_plane:
+                kind = "in-plane"
+            else:
+                twist, mean = np.polyfit(s_tip, w[tip], 1)
+                kind = "torsion" if abs(0.5 * twist) > abs(mean) else "bending"
+            counts[kind] = counts.get(kind, 0) + 1
+            out.append(f"{kind} {counts[kind]}")
+        return out
+
+    def shape_function_eval(self, points_xy: np.ndarray, dx: bool = False) -> sp.csr_matrix:
+        """Exact FE interpolation of a nodal field (any one DOF component) at arbitrary points.
 
         Returns H, (P, N) sparse, so that ``field(points) = H @ nodal_values`` (e.g. ``H @ mode_w``);
         with ``dx=True`` it returns d/dX of the interpolated field. Points must lie on the plate.
