@@ -37,8 +37,8 @@ class ControllerNode(RigNode):
         self.watchdog = Watchdog(p["watchdog_timeout_s"])
         self.pub = topics.create_publisher(self, "/controller/actuator_voltage")
         self.diagnostics_pub = topics.create_publisher(self, "/diagnostics")
-        topics.create_subscription(self, "/sensor/voltage", self._on_sensor)
-        topics.create_subscription(self, "/tunnel/airspeed", self._on_airspeed)
+        self.use_fast_subscriptions([topics.create_subscription(self, "/sensor/voltage", self._on_sensor),
+                                     topics.create_subscription(self, "/tunnel/airspeed", self._on_airspeed)])
         self._msg = topics.message_class("/controller/actuator_voltage")()
         self._msg.name = [f"afc_actuator{j + 1}" for j in range(self.model.n_actuators)]
         self.airspeeds: deque[tuple[int, float]] = deque(maxlen=4096)
@@ -113,7 +113,7 @@ class ControllerNode(RigNode):
     def run(self) -> None:
         next_diag = time.perf_counter()
         while rclpy.ok():
-            self.executor_.spin_once(timeout_sec=0.01)
+            self.spin_some(0.01)
             now = time.perf_counter()
             expired = self.watchdog.check(now)
             if expired and not self.watchdog_active:

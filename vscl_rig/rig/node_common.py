@@ -35,6 +35,47 @@ def set_stamp(stamp, t_ns: int) -> None:
     stamp.sec, stamp.nanosec = divmod(int(t_ns), NS_PER_S)
 
 
+class FastSubscriptions:
+    """Wait on a few hot subscriptions with one reused rcl wait set.
+
+    ``SingleThreadedExecutor.spin_once`` rebuilds its wait set from every entity of the node on each
+    call (six parameter services, timers, guard conditions ...), which costs a few hundred
+    microseconds of Python per message: more than the DDS hop itself. The 1 kHz streams are taken
+    here instead; everything else still goes through the executor (see :meth:`RigNode.spin_some`).
+    Falls back to the executor if this rclpy lacks the (internal) wait-set API.
+    """
+
+    def __init__(self, node: Node, subscriptions: list):
+        from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+        from rclpy.signals import SignalHandlerGuardCondition
+
+        self.subscriptions = list(subscriptions)
+        self.wait_set = _rclpy.WaitSet(len(self.subscriptions), 1, 0, 0, 0, 0, node.context.handle)
+        self.sigint_guard = SignalHandlerGuardCondition(context=node.context)
+
+    def poll(self, timeout_s: float) -> int:
+        """Wait up to ``timeout_s`` for messages; run the callbacks of all that are there."""
+        ws = self.wait_set
+        ws.clear_entities()
+        for sub in self.subscriptions:
+            ws.add_subscription(sub.handle)
+        ws.add_guard_condition(self.sigint_guard.handle)
+        ws.wait(int(timeout_s * 1e9))
+        ready = ws.get_ready_entities("subscription")
+        taken = 0
+        for sub in self.subscriptions:
+            if sub.handle.pointer not in ready:
+                continue
+            while True:
+                with sub.handle:
+                    info = sub.handle.take_message(sub.msg_type, sub.raw)
+                if info is None:
+                    break
+                sub.callback(info[0])
+                taken += 1
+        return taken
+
+
 class RigNode(Node):
     """Base of the rig nodes: validated parameters and run-time parameter checks.
 
@@ -60,6 +101,28 @@ class RigNode(Node):
         self.executor_.add_node(self)
         self.diagnostics_pub = None
         self._wall_start = time.perf_counter()
+        self._fast: FastSubscriptions | None = None
+        self._next_slow_spin = 0.0
+
+    def use_fast_subscriptions(self, subscriptions: list) -> None:
+        """Take these (high-rate) subscriptions with :class:`FastSubscriptions` in :meth:`spin_some`."""
+        try:
+            self._fast = FastSubscriptions(self, subscriptions)
+        except (ImportError, AttributeError, TypeError) as exc:
+            self.get_logger().warning(f"fast wait set unavailable ({exc}); using the executor")
+            self._fast = None
+
+    def spin_some(self, timeout_s: float, slow_period_s: float = 0.02) -> None:
+        """Wait for and handle messages: the hot ones directly, the rest every ``slow_period_s``."""
+        if self._fast is None:
+            self.executor_.spin_once(timeout_sec=timeout_s)
+            return
+        self._fast.poll(timeout_s)
+        now = time.perf_counter()
+        if now >= self._next_slow_spin:
+            self._next_slow_spin = now + slow_period_s
+            for _ in range(5):  # parameters, services, set-points, /diagnostics: a few per period
+                self.executor_.spin_once(timeout_sec=0)
 
     def _on_set_parameters(self, parameters) -> SetParametersResult:
         try:
@@ -83,7 +146,7 @@ class RigNode(Node):
         while not condition():
             if not rclpy.ok() or time.perf_counter() > end:
                 return condition()
-            self.executor_.spin_once(timeout_sec=step_s)
+            self.spin_some(step_s)
         return True
 
     def publish_status(self, level: int, message: str, values: dict[str, Any], stamp_ns: int) -> None:

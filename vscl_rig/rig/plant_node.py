@@ -78,8 +78,9 @@ class PlantNode(RigNode):
         self.tip_pub = topics.create_publisher(self, "/plant/tip_displacement")
         self.diagnostics_pub = topics.create_publisher(self, "/diagnostics")
         self.config_pub = topics.create_publisher(self, "/rig/config")
-        topics.create_subscription(self, "/controller/actuator_voltage", self._on_command)
-        topics.create_subscription(self, "/tunnel/airspeed", self._on_airspeed)
+        self.use_fast_subscriptions([
+            topics.create_subscription(self, "/controller/actuator_voltage", self._on_command),
+            topics.create_subscription(self, "/tunnel/airspeed", self._on_airspeed)])
         topics.create_subscription(self, "/plant/tip_force", self._on_tip_force)
         topics.create_subscription(self, "/plant/tip_impulse", self._on_tip_impulse)
 
@@ -231,7 +232,7 @@ class PlantNode(RigNode):
         self.thread.start()
         diag = {"next": time.perf_counter(), "t0": time.perf_counter()}
         while rclpy.ok() and self.thread.is_alive():
-            self.executor_.spin_once(timeout_sec=0.02)
+            self.spin_some(0.02)
             if self.sim.step_index == 0:
                 diag["t0"] = time.perf_counter()
                 self.waiting_for = "airspeed" if not self.first_airspeed.is_set() else (
@@ -316,7 +317,7 @@ class PlantNode(RigNode):
             self.waiting_for = ",".join(w for w, ok in (("command", command_ok), ("airspeed", airspeed_ok),
                                                         ("subscribers", subscribers_ok)) if not ok)
             self._diagnostics_due(diag)
-            self.executor_.spin_once(timeout_sec=0.05)
+            self.spin_some(0.05)
             if not rclpy.ok():
                 return False
 
@@ -343,7 +344,6 @@ class PlantNode(RigNode):
             self.sim.step()
             self._publish_step()
             self._diagnostics_due(diag)
-            self.executor_.spin_once(timeout_sec=0)
 
     def close(self) -> None:
         self.stop_event.set()

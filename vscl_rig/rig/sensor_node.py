@@ -35,7 +35,7 @@ class SensorNode(RigNode):
         self.clock = SampleClock(p["sample_rate_hz"])
         self.pub = topics.create_publisher(self, "/sensor/voltage")
         self.diagnostics_pub = topics.create_publisher(self, "/diagnostics")
-        topics.create_subscription(self, "/plant/state", self._on_state)
+        self.use_fast_subscriptions([topics.create_subscription(self, "/plant/state", self._on_state)])
         self._msg = topics.message_class("/sensor/voltage")()
         self._msg.name = [f"afc_sensor{j + 1}" for j in range(self.sensor.n_sensors)]
         self.samples = 0
@@ -69,7 +69,7 @@ class SensorNode(RigNode):
     def run(self) -> None:
         next_diag = time.perf_counter()
         while rclpy.ok():
-            self.executor_.spin_once(timeout_sec=0.05)
+            self.spin_some(0.05)
             now = time.perf_counter()
             if now >= next_diag:
                 next_diag = now + 0.5

@@ -33,7 +33,7 @@ class TunnelNode(RigNode):
                                  p["safe_airspeed_m_s"], p["amplitude_window_s"])
         self.pub = topics.create_publisher(self, "/tunnel/airspeed")
         self.diagnostics_pub = topics.create_publisher(self, "/diagnostics")
-        topics.create_subscription(self, "/plant/tip_displacement", self._on_tip)
+        self.use_fast_subscriptions([topics.create_subscription(self, "/plant/tip_displacement", self._on_tip)])
         topics.create_subscription(self, "/tunnel/airspeed_setpoint", self._on_setpoint)
         topics.create_subscription(self, "/tunnel/reset_trip", lambda _msg: self._reset("topic"))
         topics.create_subscription(self, "/diagnostics", self._on_diagnostics)
@@ -103,7 +103,7 @@ class TunnelNode(RigNode):
     def run(self) -> None:
         next_diag = next_initial = time.perf_counter()
         while rclpy.ok():
-            self.executor_.spin_once(timeout_sec=0.02)
+            self.spin_some(0.02)
             now = time.perf_counter()
             if self.last_tip_ns is None and now >= next_initial:  # let the plant start
                 next_initial = now + 0.1

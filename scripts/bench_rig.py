@@ -1,0 +1,192 @@
+#!/usr/bin/env python3
+"""Benchmark the rig on this machine: real-time timing at 1 kHz and lockstep speed.
+
+Runs the real graph (one process per node, as ``vscl-rig up`` does) twice:
+
+1. real time, closed loop, the tunnel holding ``--airspeed-fraction`` x the flutter speed for
+   ``--duration`` s: achieved step rate, period jitter (wake-up lateness) p50/p99/max, deadline misses
+   (overruns), the longest gap between steps, loop latency (plant state published -> actuator command
+   received by the plant, i.e. sensor-to-actuator through two DDS hops) p50/p99, CPU per node, and the
+   drift of simulation time against wall time;
+2. lockstep for ``--lockstep-sim-s`` simulated seconds: speed as a multiple of real time.
+
+Numbers come from the plant's /diagnostics (it measures itself) and /proc (CPU). Nothing is asserted:
+the machine is shared and noisy; compare with the issue's targets by eye. Example::
+
+    .venv/bin/python scripts/bench_rig.py --duration 60 --json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+import vscl_rig.rig  # noqa: E402,F401 - one BLAS thread before numpy loads
+from vscl_rig.rig.launcher import LaunchOptions, RigLauncher  # noqa: E402
+
+CLK_TCK = os.sysconf("SC_CLK_TCK")
+
+
+def cpu_seconds(pid: int) -> float:
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / CLK_TCK  # utime + stime
+
+
+class DiagnosticsWatcher:
+    def __init__(self):
+        import rclpy
+        from rclpy.signals import SignalHandlerOptions
+
+        from vscl_rig.rig import topics
+
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, signal_handler_options=SignalHandlerOptions.NO)
+        self.node = rclpy.create_node("bench_rig", context=self.context)
+        self.status: dict[str, dict[str, str]] = {}
+        self.stamps: dict[str, float] = {}
+        topics.create_subscription(self.node, "/diagnostics", self._on)
+        from rclpy.executors import SingleThreadedExecutor
+
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self._rclpy = rclpy
+
+    def _on(self, msg):
+        for s in msg.status:
+            name = s.name.split("/", 1)[-1]
+            self.status[name] = {kv.key: kv.value for kv in s.values}
+            self.stamps[name] = time.monotonic()
+
+    def spin_until(self, condition, timeout_s: float) -> bool:
+        end = time.monotonic() + timeout_s
+        while time.monotonic() < end:
+            if condition():
+                return True
+            self.executor.spin_once(timeout_sec=0.05)
+        return condition()
+
+    def plant(self, key: str) -> float:
+        return float(self.status.get("plant", {}).get(key, "nan"))
+
+    def close(self):
+        self.executor.shutdown(timeout_sec=0.5)
+        self.node.destroy_node()
+        self._rclpy.try_shutdown(context=self.context)
+
+
+def write_hold_profile(path: Path, airspeed_m_s: float, duration_s: float) -> Path:
+    import yaml
+
+    path.write_text(yaml.safe_dump({"initial_airspeed_m_s": float(airspeed_m_s),
+                                    "segments": [{"hold": {"duration_s": float(duration_s)}}]}))
+    return path
+
+
+def run_real_time(model_file: str, airspeed_m_s: float, duration_s: float, rate_hz: float, work: Path) -> dict:
+    profile = write_hold_profile(work / "rt.yaml", airspeed_m_s, duration_s + 3600.0)
+    launcher = RigLauncher(LaunchOptions(model_file=model_file, profile_file=str(profile), quiet=True,
+                                         log_dir=str(work / "rt_logs"),
+                                         overrides={"plant": {"rate_hz": rate_hz}}))
+    watcher = DiagnosticsWatcher()
+    try:
+        launcher.start()
+        if not watcher.spin_until(lambda: watcher.plant("steps") > 0, 60):
+            raise RuntimeError(f"the plant never started; logs in {launcher.log_dir}")
+        watcher.spin_until(lambda: False, 1.0)  # past the start-up transient
+        sim0, wall0 = watcher.plant("sim_time_s"), watcher.plant("wall_time_s")
+        cpu0 = {n: cpu_seconds(p.pid) for n, p in launcher.processes.items()}
+        t0 = time.monotonic()
+        watcher.spin_until(lambda: time.monotonic() - t0 >= duration_s, duration_s + 5)
+        cpu1 = {n: cpu_seconds(p.pid) for n, p in launcher.processes.items()}
+        elapsed = time.monotonic() - t0
+        last = dict(watcher.status.get("plant", {}))
+        controller = dict(watcher.status.get("controller", {}))
+    finally:
+        watcher.close()
+        codes = launcher.stop()
+    sim1, wall1 = float(last["sim_time_s"]), float(last["wall_time_s"])
+    return {
+        "rate_hz": rate_hz, "duration_s": sim1 - sim0,
+        "achieved_rate_hz": (sim1 - sim0) * rate_hz / (wall1 - wall0),
+        "rate_error_percent": 100.0 * ((sim1 - sim0) / (wall1 - wall0) - 1.0),
+        "drift_ms": 1e3 * ((sim1 - wall1) - (sim0 - wall0)),
+        "jitter_p50_us": float(last["jitter_p50_us"]), "jitter_p99_us": float(last["jitter_p99_us"]),
+        "jitter_max_us": float(last["jitter_max_us"]), "overruns": int(float(last["overruns"])),
+        "longest_gap_ms": float(last["longest_gap_ms"]),
+        "latency_p50_ms": float(last["latency_p50_ms"]), "latency_p99_ms": float(last["latency_p99_ms"]),
+        "cpu_percent": {n: 100.0 * (cpu1[n] - cpu0[n]) / elapsed for n in cpu0},
+        "stale_events": int(float(last["stale_events"])),
+        "controller_samples": int(float(controller.get("samples", "0"))),
+        "exit_codes": codes,
+    }
+
+
+def run_lockstep(model_file: str, airspeed_m_s: float, sim_s: float, rate_hz: float, work: Path) -> dict:
+    profile = write_hold_profile(work / "ls.yaml", airspeed_m_s, sim_s)
+    launcher = RigLauncher(LaunchOptions(model_file=model_file, profile_file=str(profile), lockstep=True,
+                                         quiet=True, log_dir=str(work / "ls_logs"),
+                                         overrides={"plant": {"rate_hz": rate_hz}}))
+    watcher = DiagnosticsWatcher()
+    try:
+        launcher.start()
+        watcher.spin_until(lambda: watcher.plant("sim_time_s") >= sim_s, 3600)
+        last = dict(watcher.status.get("plant", {}))
+    finally:
+        watcher.close()
+        codes = launcher.stop()
+    sim, wall = float(last["sim_time_s"]), float(last["wall_time_s"])
+    return {"rate_hz": rate_hz, "sim_time_s": sim, "wall_time_s": wall, "speed_x_real_time": sim / wall,
+            "steps_per_s": float(last["steps"]) / wall, "exit_codes": codes}
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--model", help="model file (default: build bkwd1 into a temporary directory)")
+    parser.add_argument("--duration", type=float, default=60.0, help="real-time run length, s")
+    parser.add_argument("--lockstep-sim-s", type=float, default=10.0, help="lockstep run, simulated s")
+    parser.add_argument("--rate-hz", type=float, default=1000.0)
+    parser.add_argument("--airspeed-fraction", type=float, default=0.9, help="x the flutter speed")
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    args = parser.parse_args()
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    os.environ.setdefault("ROS_DOMAIN_ID", str(1 + os.getpid() % 100))
+    work = Path(tempfile.mkdtemp(prefix="bench_rig_"))
+    from vscl_rig.model.modelfile import load_plant_model, save_plant_model
+
+    model_file = args.model
+    if model_file is None:
+        from vscl_rig.model.build import build_plant_model
+
+        model_file = str(work / "bkwd1.npz")
+        save_plant_model(build_plant_model(REPO / "config" / "plates" / "bkwd1.yaml"), model_file)
+    model = load_plant_model(model_file)
+    airspeed = args.airspeed_fraction * (model.flutter_speed_m_s or model.airspeed_range_m_s[1])
+    rt = run_real_time(model_file, airspeed, args.duration, args.rate_hz, work)
+    ls = run_lockstep(model_file, airspeed, args.lockstep_sim_s, args.rate_hz, work)
+    result = {"machine": {"cpus": os.cpu_count(), "load_average": os.getloadavg()},
+              "model": model.plate_name, "airspeed_m_s": airspeed, "real_time": rt, "lockstep": ls}
+    if args.json:
+        print(json.dumps(result, indent=1))
+    else:
+        print(f"model {model.plate_name}, airspeed {airspeed:.1f} m/s, load average {os.getloadavg()}")
+        print(f"real time {rt['rate_hz']:g} Hz over {rt['duration_s']:.1f} s simulated:")
+        for key in ("achieved_rate_hz", "rate_error_percent", "drift_ms", "jitter_p50_us", "jitter_p99_us",
+                    "jitter_max_us", "overruns", "longest_gap_ms", "latency_p50_ms", "latency_p99_ms"):
+            print(f"  {key:22s} {rt[key]:.4g}")
+        for node, cpu in rt["cpu_percent"].items():
+            print(f"  cpu {node:18s} {cpu:.1f} %")
+        print(f"lockstep: {ls['sim_time_s']:.2f} s simulated in {ls['wall_time_s']:.2f} s wall = "
+              f"{ls['speed_x_real_time']:.2f} x real time ({ls['steps_per_s']:.0f} steps/s)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
