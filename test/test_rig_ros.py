@@ -155,42 +155,61 @@ def test_big_disturbance_trips_safely(rig_model, domain, tmp_path, mode):
     assert all(c == 0 for c in result["node_exit_codes"].values()), result["node_exit_codes"]
 
 
-def test_controller_sigkill_plant_zeros_command_and_tunnel_trips(rig_model, domain, tmp_path):
-    """Real time: closed loop above the flutter speed, then SIGKILL the controller."""
+@pytest.mark.parametrize("lockstep", [False, True], ids=["real_time", "lockstep"])
+def test_controller_sigkill_plant_zeros_command_and_tunnel_trips(rig_model, domain, tmp_path, lockstep):
+    """SIGKILL the controller mid-run: the command goes to 0 V, the plate flutters, the tunnel trips.
+
+    Lockstep: closed loop at 1.05 x flutter, then the kill; the plant stops waiting after
+    ``lockstep_timeout_s`` and applies 0 V. Real time: the kill comes while the tunnel holds 0.95 x
+    flutter (a real-time closed loop above flutter needs a machine that is not overloaded; that is the
+    benchmark's business), the plant's stale-command timeout ``command_timeout_s`` zeros the voltage,
+    and the profile then ramps the open-loop plate through its flutter speed.
+    """
     path, model = rig_model
     v_flutter = model.flutter_speed_m_s
+    hold_s = 4.0 if lockstep else 8.0
     profile = write_profile(tmp_path / "p.yaml", 0.95 * v_flutter, [
-        {"hold": {"duration_s": 4.0}}, {"ramp": {"to_m_s": 1.05 * v_flutter, "rate_m_s2": 5.0}},
+        {"hold": {"duration_s": hold_s}}, {"ramp": {"to_m_s": 1.05 * v_flutter, "rate_m_s2": 5.0}},
         {"hold": {"duration_s": 600.0}}])
     options = LaunchOptions(model_file=str(path), profile_file=str(profile), log_dir=str(tmp_path / "logs"),
-                            quiet=True, overrides={"plant": {"tip_force_noise_rms_n": 1.0}})
+                            quiet=True, lockstep=lockstep, overrides={"plant": {"tip_force_noise_rms_n": 1.0}})
     launcher = RigLauncher(options)
     probe = Probe(domain, ["/diagnostics"])
+
+    def ready_to_kill() -> bool:
+        if int(probe.diag("controller", "samples", "0")) == 0:
+            return False
+        if lockstep:
+            return float(probe.diag("tunnel", "airspeed_m_s", "0")) >= 1.05 * v_flutter
+        return float(probe.diag("plant", "sim_time_s", "0")) >= 0.5 * hold_s
+
     try:
         launcher.start()
         procs = launcher.processes
-        above = probe.wait_for(lambda: float(probe.diag("tunnel", "airspeed_m_s", "0")) >= 1.05 * v_flutter
-                               and int(probe.diag("controller", "samples", "0")) > 0, 120, procs)
-        assert above, f"closed loop never reached 1.05 x flutter: {probe.diagnostics}"
+        assert probe.wait_for(ready_to_kill, 300, procs), f"never ready to kill: {probe.diagnostics}"
         probe.spin(1.0)
-        assert probe.diag("tunnel", "tripped") == "false", "tripped while the controller was running"
+        assert probe.diag("tunnel", "tripped") == "false", f"tripped before the kill: {probe.diagnostics}"
+        v_kill = float(probe.diag("tunnel", "airspeed_m_s"))
         procs["controller"].send_signal(signal.SIGKILL)
         procs["controller"].wait(timeout=10)
         alive = {n: p for n, p in procs.items() if n != "controller"}
-        tripped = probe.wait_for(lambda: probe.diag("tunnel", "tripped") == "true", 60, alive)
-        stale = probe.wait_for(lambda: probe.diag("plant", "command_stale") == "true", 10, alive)
+        stale = probe.wait_for(lambda: probe.diag("plant", "command_stale") == "true", 30, alive)
+        tripped = probe.wait_for(lambda: probe.diag("tunnel", "tripped") == "true", 300, alive)
         plant = dict(probe.diagnostics.get("plant", {}))
         tunnel = dict(probe.diagnostics.get("tunnel", {}))
         steps_then = int(plant.get("steps", 0))
-        assert probe.wait_for(lambda: int(probe.diag("plant", "steps", "0")) > steps_then, 10, alive)
+        still_running = probe.wait_for(lambda: int(probe.diag("plant", "steps", "0")) > steps_then, 30, alive)
     finally:
         probe.close()
         codes = launcher.stop()
-    _print_table("controller SIGKILL", [("tripped", tripped), ("trip airspeed", tunnel.get("trip_airspeed_m_s")),
-                                        ("plant stale_events", plant.get("stale_events")),
-                                        ("exit codes", codes)])
-    assert tripped and stale
+    _print_table(f"controller SIGKILL ({'lockstep' if lockstep else 'real time'})", [
+        ("airspeed at the kill m/s", v_kill), ("flutter speed m/s", f"{v_flutter:.2f}"),
+        ("tripped", tripped), ("trip airspeed m/s", tunnel.get("trip_airspeed_m_s")),
+        ("plant stale events", plant.get("stale_events")), ("plant voltage after", plant.get("actuator_voltage_v")),
+        ("exit codes", codes)])
+    assert stale and tripped and still_running
     assert int(plant["stale_events"]) >= 1 and plant["diverged"] == "false"
+    assert json.loads(plant["actuator_voltage_v"]) == [0.0] * model.n_actuators
     assert codes["controller"] == -signal.SIGKILL
     assert all(codes[n] == 0 for n in ("plant", "sensor", "tunnel")), codes
 

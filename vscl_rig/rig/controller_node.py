@@ -37,8 +37,9 @@ class ControllerNode(RigNode):
         self.watchdog = Watchdog(p["watchdog_timeout_s"])
         self.pub = topics.create_publisher(self, "/controller/actuator_voltage")
         self.diagnostics_pub = topics.create_publisher(self, "/diagnostics")
-        self.use_fast_subscriptions([topics.create_subscription(self, "/sensor/voltage", self._on_sensor),
-                                     topics.create_subscription(self, "/tunnel/airspeed", self._on_airspeed)])
+        hot = [topics.create_subscription(self, "/sensor/voltage", self._on_sensor),
+               topics.create_subscription(self, "/tunnel/airspeed", self._on_airspeed)]
+        self.use_fast_subscriptions(hot, latest_only=() if p["lockstep"] else tuple(hot))
         self._msg = topics.message_class("/controller/actuator_voltage")()
         self._msg.name = [f"afc_actuator{j + 1}" for j in range(self.model.n_actuators)]
         self.airspeeds: deque[tuple[int, float]] = deque(maxlen=4096)

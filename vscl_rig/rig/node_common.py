@@ -45,11 +45,12 @@ class FastSubscriptions:
     Falls back to the executor if this rclpy lacks the (internal) wait-set API.
     """
 
-    def __init__(self, node: Node, subscriptions: list):
+    def __init__(self, node: Node, subscriptions: list, latest_only: tuple = ()):
         from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
         from rclpy.signals import SignalHandlerGuardCondition
 
         self.subscriptions = list(subscriptions)
+        self.latest_only = {id(s) for s in latest_only}
         self.wait_set = _rclpy.WaitSet(len(self.subscriptions), 1, 0, 0, 0, 0, node.context.handle)
         self.sigint_guard = SignalHandlerGuardCondition(context=node.context)
 
@@ -66,13 +67,19 @@ class FastSubscriptions:
         for sub in self.subscriptions:
             if sub.handle.pointer not in ready:
                 continue
+            latest = None
             while True:
                 with sub.handle:
                     info = sub.handle.take_message(sub.msg_type, sub.raw)
                 if info is None:
                     break
-                sub.callback(info[0])
                 taken += 1
+                if id(sub) in self.latest_only:
+                    latest = info[0]  # a backlog after a stall: only the newest sample matters
+                else:
+                    sub.callback(info[0])
+            if latest is not None:
+                sub.callback(latest)
         return taken
 
 
@@ -104,10 +111,14 @@ class RigNode(Node):
         self._fast: FastSubscriptions | None = None
         self._next_slow_spin = 0.0
 
-    def use_fast_subscriptions(self, subscriptions: list) -> None:
-        """Take these (high-rate) subscriptions with :class:`FastSubscriptions` in :meth:`spin_some`."""
+    def use_fast_subscriptions(self, subscriptions: list, latest_only: tuple = ()) -> None:
+        """Take these (high-rate) subscriptions with :class:`FastSubscriptions` in :meth:`spin_some`.
+
+        For those in ``latest_only`` only the newest of the waiting messages is handled (real time:
+        after a stall a controller acts on the latest measurement, not on a backlog).
+        """
         try:
-            self._fast = FastSubscriptions(self, subscriptions)
+            self._fast = FastSubscriptions(self, subscriptions, latest_only)
         except (ImportError, AttributeError, TypeError) as exc:
             self.get_logger().warning(f"fast wait set unavailable ({exc}); using the executor")
             self._fast = None

@@ -78,9 +78,9 @@ class PlantNode(RigNode):
         self.tip_pub = topics.create_publisher(self, "/plant/tip_displacement")
         self.diagnostics_pub = topics.create_publisher(self, "/diagnostics")
         self.config_pub = topics.create_publisher(self, "/rig/config")
-        self.use_fast_subscriptions([
-            topics.create_subscription(self, "/controller/actuator_voltage", self._on_command),
-            topics.create_subscription(self, "/tunnel/airspeed", self._on_airspeed)])
+        hot = [topics.create_subscription(self, "/controller/actuator_voltage", self._on_command),
+               topics.create_subscription(self, "/tunnel/airspeed", self._on_airspeed)]
+        self.use_fast_subscriptions(hot, latest_only=tuple(hot))  # the newest command/airspeed is held
         topics.create_subscription(self, "/plant/tip_force", self._on_tip_force)
         topics.create_subscription(self, "/plant/tip_impulse", self._on_tip_impulse)
 
@@ -302,6 +302,7 @@ class PlantNode(RigNode):
             if now - start > timeout_s and subscribers_ok:
                 if not command_ok:
                     self.command_absent = True
+                    self.command.stale_events += 1
                     self.get_logger().warning(
                         f"lockstep: no actuator command for t={t_ns * 1e-9:.6f} s within {timeout_s:g} s: "
                         "commanding 0 V until the controller is back")
