@@ -234,6 +234,7 @@ def run_rig_cli(args: list[str], env: dict[str, str], timeout_s: float) -> tuple
 # The model the acceptance tests run, and the numbers of their scenarios.
 
 #: One-line switch: "bkwd1" (built by ``vscl_rig.model.build``, issue 4) or "synthetic" (this file).
+#: ``VSCL_RIG_TEST_MODEL_FILE=path.npz`` reuses a model file built before (no build in the session).
 RIG_MODEL = os.environ.get("VSCL_RIG_TEST_MODEL", "bkwd1")
 
 #: Scenario numbers per model (issue 5). The disturbances are the rig's defaults (plant params):
@@ -253,6 +254,12 @@ def build_rig_model(directory: Path) -> tuple[Path, PlantModel]:
     from vscl_rig.model.modelfile import load_plant_model, save_plant_model
 
     path = Path(directory) / f"{RIG_MODEL}.npz"
+    prebuilt = os.environ.get("VSCL_RIG_TEST_MODEL_FILE")  # reuse a model file built by `vscl-rig build`
+    if prebuilt:
+        import shutil
+
+        shutil.copy2(prebuilt, path)
+        return path, load_plant_model(path)
     if RIG_MODEL == "synthetic":
         model = build_synthetic_model()
     else:
