@@ -76,8 +76,12 @@ def test_rfa_model_reproduces_pk_flutter_speed(bkwd1_plant):
 
 
 def test_pbh_versus_naive_rank(bkwd1_plant):
-    plant, _ = bkwd1_plant
-    A, B, C = (plant.schedule.design_A[0], plant.schedule.design_B[0], plant.schedule.design_C)
+    plant, report = bkwd1_plant
+    from vscl_rig.model.build import design_at
+
+    d = design_at(ModalModel.from_plant(plant), report.flutter.gaf, report.flutter.result, 100.0, 1.225,
+                  plant.reference_chord_m, BuildOptions())
+    A, B, C = d["A"], d["B"], d["C"]  # frozen-k design model: one actuator voltage, one sensor voltage
     rep = cd.pbh_controllability(A, B)
     assert rep.passed and rep.raw_matrix_condition > 1e15
     import control
@@ -86,19 +90,28 @@ def test_pbh_versus_naive_rank(bkwd1_plant):
     assert cd.pbh_observability(A, C).passed
     with pytest.raises(ModelError, match="not controllable"):
         cd.require_controllable(A, np.zeros_like(B))
+    assert rep.mu.min() > 1e-2  # every frozen-k mode well controllable by the one actuator voltage
+    # the RFA model's lag roots are n-fold clusters that one input barely moves (PBH measure ~1e-6): placing
+    # them would need enormous gains, which is why the schedule's observer is a Kalman filter
+    A_rfa, B_rfa = plant.state_matrix(100.0), plant.input_matrix()[:, :1]
+    assert cd.pbh_controllability(A_rfa, B_rfa).mu.min() < 1e-4
 
 
 def test_voltage_model_bkwd1_at_1p1_flutter(bkwd1_plant):
     plant, report = bkwd1_plant
     V = 1.1 * plant.flutter_speed_m_s
     A, B, K, L = plant.schedule.interpolate(V)
-    assert np.max(np.linalg.eigvals(A).real) > 20.0  # strongly unstable open loop (~ +30 1/s)
+    assert np.max(np.linalg.eigvals(plant.state_matrix(V)).real) > 20.0  # strongly unstable (~ +30 1/s)
     assert np.max(np.linalg.eigvals(A - B @ K).real) <= -5.0 + 1e-6  # issue 4: all poles at Re <= -5 1/s
-    from vscl_rig.model.build import design_at, separation_poles
+    from vscl_rig.model.build import sampled_closed_loop_radius, separation_poles
 
-    d = design_at(ModalModel.from_plant(plant), report.flutter.gaf, report.flutter.result, V, 1.225,
-                  plant.reference_chord_m, BuildOptions())
-    assert np.max(separation_poles(plant, d, V).real) < 0  # observer + controller on the RFA plant
+    design = dict(A=A, B=B, C=plant.schedule.design_C, K=K, L=L)
+    # observer + controller on the RFA plant: every closed-loop pole at Re <= -5 1/s as well (separation:
+    # eig(A - B K) and eig(A - L C) of the RFA-based schedule)
+    assert np.max(separation_poles(plant, design, V).real) <= -5.0
+    # and the rig's sampled implementation (1 kHz, held measurements) is stable there
+    assert sampled_closed_loop_radius(plant, design, V, 1000.0) < 1.0
+    assert plant.extras["closed_loop_verified_max_m_s"] >= V
     x0 = initial_state(plant, "flutter", 1e-3)
     assert simulate(plant, V, x0, closed_loop=False).diverged
     run = simulate(plant, V, x0)

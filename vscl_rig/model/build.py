@@ -8,9 +8,27 @@ Controller schedule (SPEC 6): at each scheduled airspeed V the design model is t
 model at (V, k_crit(V)), k_crit from the p-k solution of the critical mode (the flutter mode if the plate
 flutters, else the divergence mode, else the least-damped mode), with the physical input (actuator
 voltages, B = [0; Ba]) and the sensor voltages as the only measurement (C = [Cs, 0]). The state feedback
-places the poles by the rig's rule (reflect unstable poles, then shift left by sigma); the Luenberger
-observer places its poles ``observer_factor`` times further left. Both are checked for controllability and
-observability (PBH, energy-scaled) first.
+places the poles by the rig's rule (reflect unstable poles, then shift left by sigma), after the PBH
+controllability and observability checks (energy-scaled).
+
+Observer (``BuildOptions.observer``), our choice and why:
+
+- ``"kalman_rfa"`` (default): a steady-state Kalman filter (``control.lqe``) on the RFA model itself, lag
+  states included, with the rig's disturbance as process noise (white tip force, ``process_noise_n2s``) and
+  the sensor noise (``sensor_noise_v2s``). The plant the controller faces has aerodynamic lag states that
+  the frozen-k model lacks: a Luenberger observer built on the frozen-k model destabilises the true
+  (RFA) loop above about 245 m/s on bkwd1, whereas the frozen-k gain K (padded with zeros on the lag
+  states) stabilises the RFA plant under full-state feedback up to the top of the range. Pole placement
+  is not a way to build the RFA observer (each lag root is an n-fold cluster of eigenvalues that one sensor
+  barely sees: PBH measure ~1e-6, so placing them needs enormous gains), but the lag states are stable, so
+  the model is detectable and the Kalman filter exists and is well conditioned. With the observer on
+  the plant's own structure the separation principle holds: the closed-loop poles are
+  eig(A - B K) and eig(A - L C), both checked at every scheduled airspeed.
+- ``"luenberger_frozen_k"``: the paper-like design: a Luenberger observer by pole placement on the
+  frozen-k model, poles ``observer_factor`` times further left than the controller's.
+
+Every scheduled point is also checked by the closed-loop poles of the RFA plant under the controller
+(``rfa_closed_loop_max_re``); the highest airspeed of the contiguous verified-stable range is stored.
 """
 
 from __future__ import annotations
@@ -39,8 +57,18 @@ class BuildOptions:
     rfa_k_max: float = 3.0
     sigma: float = 5.0  # 1/s: every closed-loop pole at Re <= -sigma (issue 4 scenario 3 asks Re <= -5)
     pole_rule: str = "reflect"
-    observer_factor: float = 3.0
-    observer_min_real: float = -30.0
+    observer: str = "kalman_rfa"
+    observer_factor: float = 3.0  # luenberger_frozen_k only
+    observer_min_real: float = -30.0  # luenberger_frozen_k only
+    # kalman_rfa noise intensities, matched to the rig's defaults: tip-force noise of 1 N rms per 1 ms step
+    # (1 N^2 x 1e-3 s) and sensor noise of 5 mV rms per 1 ms sample (2.5e-5 V^2 x 1e-3 s)
+    # The sensor noise of the design is detuned to 1e-5 V^2 s (0.1 V rms per 1 ms sample,
+    # 20x the rig's 5 mV): with the true 2.5e-8 the filter's fastest estimation poles exceed what the rig's
+    # sampled implementation (continuous observer, measurements held over 1 ms) tolerates, and the sampled
+    # loop diverges; each schedule point's sampled closed loop is checked (``sampled_radius``)
+    process_noise_n2s: float = 1e-3
+    sensor_noise_v2s: float = 1e-5
+    control_rate_hz: float = 1000.0  # the rig's step rate, for the sampled closed-loop check
     schedule_step_m_s: float = 10.0
     voltage_limit_v: float = 1000.0
     boxes: tuple[int, int] | None = None
@@ -54,6 +82,8 @@ class BuildOptions:
             value = getattr(self, name)
             if not np.isfinite(value) or value <= 0:
                 raise InputError(f"{name} must be > 0, got {value!r}")
+        if self.observer not in ("kalman_rfa", "luenberger_frozen_k"):
+            raise InputError(f"observer must be 'kalman_rfa' or 'luenberger_frozen_k', got {self.observer!r}")
         if self.n_lags < 1:
             raise InputError(f"n_lags must be >= 1, got {self.n_lags}")
 
@@ -105,8 +135,22 @@ def design_at(modal, gaf, pk, airspeed_m_s: float, rho: float, c_ref: float, opt
                 observer_targets=obs_targets, ctrb=ctrb, obsv=obsv)
 
 
+def rfa_observer_design(plant: PlantModel, design: dict, airspeed_m_s: float, options: BuildOptions) -> dict:
+    """Re-base a frozen-k design on the RFA model: K padded with zeros on the lag states, Kalman observer."""
+    A = plant.state_matrix(airspeed_m_s)
+    B_all = plant.input_matrix()
+    na = plant.n_actuators
+    B, G = B_all[:, :na], B_all[:, na:]
+    C = plant.output_matrix()[1:]
+    K = np.zeros((na, plant.n_states))
+    K[:, : design["K"].shape[1]] = design["K"]
+    L = cd.observer_gain(A, C, method="kalman", process_noise=np.eye(G.shape[1]) * options.process_noise_n2s,
+                         sensor_noise=np.eye(C.shape[0]) * options.sensor_noise_v2s, noise_input=G)
+    return dict(design, A=A, B=B, C=C, K=K, L=L)
+
+
 def separation_poles(plant: PlantModel, design: dict, airspeed_m_s: float) -> np.ndarray:
-    """Closed-loop poles of the RFA plant (with lag states) under the frozen-k observer-based controller."""
+    """Closed-loop poles of the RFA plant (with lag states) under an observer-based controller design."""
     Ap = plant.state_matrix(airspeed_m_s)
     Bp = plant.input_matrix()[:, : plant.n_actuators]
     Cp = plant.output_matrix()[1:]
@@ -114,6 +158,23 @@ def separation_poles(plant: PlantModel, design: dict, airspeed_m_s: float) -> np
     top = np.hstack([Ap, -Bp @ K])
     bottom = np.hstack([L @ Cp, A - B @ K - L @ C])
     return np.linalg.eigvals(np.vstack([top, bottom]))
+
+
+def sampled_closed_loop_radius(plant: PlantModel, design: dict, airspeed_m_s: float, rate_hz: float) -> float:
+    """Spectral radius of the rig's sampled loop: ZOH plant, the controller node's held-input observer
+    (x_hat+ = Ad_o x_hat + Bd_o [u; y] with y, u of the previous sample), u = -K x_hat. < 1: stable."""
+    from vscl_rig.model.plant import zoh
+
+    dt = 1.0 / rate_hz
+    Ad, Bd = plant.discrete(airspeed_m_s, dt)
+    Bd = Bd[:, : plant.n_actuators]
+    Cp = plant.output_matrix()[1:]
+    A, B, C, K, L = (design[x] for x in ("A", "B", "C", "K", "L"))
+    Ado, Bdo = zoh(A - L @ C, np.hstack([B, L]), dt)
+    Bu, By = Bdo[:, : B.shape[1]], Bdo[:, B.shape[1] :]
+    top = np.hstack([Ad, -Bd @ K])
+    bottom = np.hstack([By @ Cp, Ado - Bu @ K])
+    return float(np.max(np.abs(np.linalg.eigvals(np.vstack([top, bottom])))))
 
 
 def build_plant_model(config: PlateConfig | str | Path, options: BuildOptions | None = None,
@@ -203,12 +264,15 @@ def build_with_report(config: PlateConfig | str | Path, options: BuildOptions | 
             d = design_at(modal, gaf, pk, float(v), rho, c_ref, options)
         except ModelError as exc:
             raise ModelError(f"controller design at {v:g} m/s failed: {exc}") from None
+        if options.observer == "kalman_rfa":
+            d = rfa_observer_design(plant, d, float(v), options)
         designs.append(d)
         sep = separation_poles(plant, d, float(v))
         checks.append(dict(airspeed_m_s=float(v), k=d["k"], mode=d["mode"],
                            open_loop_max_re=float(np.max(d["open_loop"].real)),
                            design_closed_loop_max_re=float(np.max(np.linalg.eigvals(d["A"] - d["B"] @ d["K"]).real)),
                            rfa_closed_loop_max_re=float(np.max(sep.real)),
+                           sampled_radius=sampled_closed_loop_radius(plant, d, float(v), options.control_rate_hz),
                            pbh_ctrb_min=float(d["ctrb"].mu.min()), pbh_obsv_min=float(d["obsv"].mu.min()),
                            raw_ctrb_cond=d["ctrb"].raw_matrix_condition,
                            max_gain_v=float(np.max(np.abs(d["K"])))))
@@ -220,17 +284,30 @@ def build_with_report(config: PlateConfig | str | Path, options: BuildOptions | 
         design_C=designs[0]["C"],
         K=np.stack([d["K"] for d in designs]),
         L=np.stack([d["L"] for d in designs]),
-        method=f"pole_placement:{options.pole_rule}:sigma={options.sigma:g}",
+        method=f"pole_placement:{options.pole_rule}:sigma={options.sigma:g}+{options.observer}",
     )
     plant.extras = {
         "build_options": {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in asdict(options).items()},
         "rfa_max_error": rfa.max_error,
         "rfa_flutter_speed_m_s": rfa_flutter,
         "schedule_checks": checks,
+        # highest scheduled airspeed up to which the observer-based loop on the RFA plant is verified stable
+        "closed_loop_verified_max_m_s": verified_max_speed(checks),
         "natural_frequencies_hz": sm.frequencies_hz.tolist(),
         "boxes": list(gaf.boxes),
     }
     return plant, BuildReport(timings, rfa.max_error, rfa_flutter, checks, fa)
+
+
+def verified_max_speed(checks: list[dict]) -> float | None:
+    """Last scheduled airspeed of the contiguous low-speed run where the RFA closed loop is stable
+    (continuous poles in the left half-plane and the sampled loop's spectral radius below 1)."""
+    best = None
+    for c in checks:
+        if c["rfa_closed_loop_max_re"] >= 0 or c.get("sampled_radius", 0.0) >= 1.0:
+            break
+        best = c["airspeed_m_s"]
+    return best
 
 
 def rfa_growth_rate(plant: PlantModel, airspeed_m_s: float) -> float:

@@ -7,7 +7,8 @@
   against the targets after placement.
 - Controllability / observability by the PBH eigenvector test on the energy-scaled model: with
   ``x = [q; q']`` and ``z = [Omega q; q']`` every state has the units of sqrt(energy), and for each
-  eigenvalue lambda_i the left eigenvector w_i must see the inputs: mu_i = |w_i^H B| / (|w_i| |B|) > tol.
+  eigenvalue lambda_i, [A - lambda_i I, B] must have full rank: mu_i = sigma_min / ||A|| > tol (input
+  columns scaled to ||A||).
   The raw Kalman controllability matrix of this system has a condition number near 1e23, so a rank test
   on it is meaningless; it is reported, not used.
 - Observer: a Luenberger observer by pole placement on (A^T, C^T). Choice: the rig's noise is small and
@@ -81,43 +82,61 @@ class RankReport:
                 f"{self.raw_matrix_condition:.3g}")
 
 
-def energy_scaling(A: np.ndarray) -> np.ndarray:
-    """Diagonal T with z = T x = [Omega q; q'] for A = [[0, I], [-Lambda, .]] (identity on extra states)."""
+def _modal_size(A: np.ndarray) -> int:
+    """n such that A = [[0, I_n, 0], [., ., .], ...] (second-order modal states first), or 0."""
     n2 = A.shape[0]
-    n = n2 // 2
-    scale = np.ones(n2)
-    lam = -np.diag(A[n : 2 * n, :n]) if n2 >= 2 else np.array([])
-    if n and np.allclose(A[:n, n : 2 * n], np.eye(n)) and np.all(lam > 0):
-        scale[:n] = np.sqrt(lam)
+    for n in range(n2 // 2, 0, -1):
+        if np.allclose(A[:n, n : 2 * n], np.eye(n)) and not np.any(A[:n, :n]) and not np.any(A[:n, 2 * n :]):
+            return n
+    return 0
+
+
+def energy_scaling(A: np.ndarray) -> np.ndarray:
+    """Diagonal T with z = T x = [Omega q; q'; extra states] for A = [[0, I], [-K_eff, .], ...].
+
+    Omega = sqrt(|diag K_eff|) (the absolute value keeps the scaling defined past divergence, where an
+    aerodynamically softened diagonal entry turns negative); identity when A has no such structure."""
+    n = _modal_size(A)
+    scale = np.ones(A.shape[0])
+    if n:
+        stiff = np.abs(np.diag(A[n : 2 * n, :n]))
+        scale[:n] = np.sqrt(np.where(stiff > 0, stiff, 1.0))
     return np.diag(scale)
 
 
 def pbh_controllability(A: np.ndarray, B: np.ndarray) -> RankReport:
-    """PBH test on the energy-scaled model: mu_i = |w_i^H B| / (|w_i| |B|) for each left eigenvector w_i."""
+    """PBH test on the energy-scaled model: for every eigenvalue lambda_i of A,
+    mu_i = sigma_min([A - lambda_i I, B']) / ||A||_2, B' = B with columns scaled to ||A|| (0 exactly when
+    rank < n, repeated eigenvalues included, where an eigenvector-projection test would be fooled)."""
     T = energy_scaling(A)
     Ti = np.linalg.inv(T)
     As, Bs = T @ A @ Ti, T @ B
-    vals, left = _left_eigenvectors(As)
-    bn = np.linalg.norm(Bs)
-    mu = np.linalg.norm(left.conj().T @ Bs, axis=1) / (np.linalg.norm(left, axis=0) * bn)
     raw = float(np.linalg.cond(control.ctrb(A, B)))
+    vals, mu = _pbh(As, Bs)
     return RankReport(vals, mu, raw, bool(np.all(mu > PBH_TOL)))
 
 
 def pbh_observability(A: np.ndarray, C: np.ndarray) -> RankReport:
-    """Dual PBH test: mu_i = |C v_i| / (|C| |v_i|) for each right eigenvector v_i (energy-scaled)."""
+    """Dual PBH test on the energy-scaled model: sigma_min([A - lambda_i I; C']) / ||A||_2 (rows of C scaled)."""
     T = energy_scaling(A)
     Ti = np.linalg.inv(T)
     As, Cs = T @ A @ Ti, C @ Ti
-    vals, right = np.linalg.eig(As)
-    mu = np.linalg.norm(Cs @ right, axis=0) / (np.linalg.norm(right, axis=0) * np.linalg.norm(Cs))
     raw = float(np.linalg.cond(control.obsv(A, C)))
+    vals, mu = _pbh(As.T, Cs.T)
     return RankReport(vals, mu, raw, bool(np.all(mu > PBH_TOL)))
 
 
-def _left_eigenvectors(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    vals, vecs = np.linalg.eig(A.T)  # A^T w = lambda w  <=>  w^T A = lambda w^T
-    return vals, vecs.conj()
+def _pbh(A: np.ndarray, B: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """sigma_min([A - lambda I, B']) / ||A|| per eigenvalue, with the input columns rescaled to ||A|| (a
+    change of input units, which does not change controllability but keeps tiny actuator gains from
+    reading as rank loss)."""
+    n = A.shape[0]
+    vals = np.linalg.eigvals(A)
+    a_norm = np.linalg.norm(A, 2)
+    col = np.linalg.norm(B, axis=0)
+    Bn = B * (a_norm / np.where(col > 0, col, 1.0))
+    mu = np.array([np.linalg.svd(np.hstack([A - lam * np.eye(n), Bn]), compute_uv=False)[n - 1] for lam in vals])
+    return vals, mu / a_norm
 
 
 def _require(rep: RankReport, what: str, property_name: str) -> RankReport:
@@ -175,13 +194,17 @@ def lqr_gain(A, B, Q=None, R=None) -> np.ndarray:
 
 
 def observer_gain(A, C, poles: np.ndarray | None = None, method: str = "luenberger",
-                  process_noise=None, sensor_noise=None) -> np.ndarray:
-    """Observer gain L (nx, n_sens): eig(A - L C) = poles (Luenberger) or a steady-state Kalman filter."""
+                  process_noise=None, sensor_noise=None, noise_input=None) -> np.ndarray:
+    """Observer gain L (nx, n_sens): eig(A - L C) = poles (Luenberger) or a steady-state Kalman filter.
+
+    Kalman: process noise of intensity ``process_noise`` entering through ``noise_input`` G (default I),
+    sensor noise of intensity ``sensor_noise``; needs (A, C) detectable only.
+    """
     if method == "luenberger":
         return place_gain(A.T, C.T, poles).T
     if method == "kalman":
-        G = np.eye(A.shape[0])
-        Qn = np.eye(A.shape[0]) if process_noise is None else process_noise
+        G = np.eye(A.shape[0]) if noise_input is None else noise_input
+        Qn = np.eye(G.shape[1]) if process_noise is None else process_noise
         Rn = np.eye(C.shape[0]) if sensor_noise is None else sensor_noise
         L, _, _ = control.lqe(A, G, C, Qn, Rn)
         return np.asarray(L)
