@@ -30,3 +30,12 @@ def print_table(title: str, header: list[str], rows: list[list]) -> None:
     print("  ".join(f"{h:>12}" for h in header))
     for row in rows:
         print("  ".join(f"{v:>12.5g}" if isinstance(v, float) else f"{v!s:>12}" for v in row))
+
+
+@pytest.fixture(scope="module")
+def fresh_gaf_cache(tmp_path_factory):
+    """Point the Qhh/AIC disk cache ($VSCL_RIG_CACHE) at an empty folder for one test module."""
+    mp = pytest.MonkeyPatch()
+    mp.setenv("VSCL_RIG_CACHE", str(tmp_path_factory.mktemp("cache")))
+    yield
+    mp.undo()

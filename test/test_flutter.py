@@ -29,11 +29,8 @@ SPEEDS = np.arange(50.0, 301.0, 10.0)
 
 
 @pytest.fixture(scope="module", autouse=True)
-def _cache(tmp_path_factory):
-    mp = pytest.MonkeyPatch()
-    mp.setenv("VSCL_RIG_CACHE", str(tmp_path_factory.mktemp("cache")))
-    yield
-    mp.undo()
+def _cache(fresh_gaf_cache):
+    """Every test module here computes its AICs itself (a cold cache of its own)."""
 
 
 def _coarse(name):

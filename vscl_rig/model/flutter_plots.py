@@ -27,17 +27,18 @@ def _mark_crossings(ax, result: PkResult, quantity: str) -> None:
                     textcoords="offset points", xytext=(6, 6), fontsize=8)
 
 
-def plot_vg(result: PkResult, path: str | Path, title: str = "") -> Path:
-    """V-g diagram (damping g vs airspeed per mode) as a PNG; crossings marked."""
+def _plot_vs_speed(result: PkResult, values: np.ndarray, which: str, ylabel: str, title: str,
+                   path: str | Path) -> Path:
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(7, 4.5))
     for m in range(result.n_modes):
-        ax.plot(result.speeds_m_s, result.g[m], marker=".", label=f"mode {m + 1}")
-    ax.axhline(0.0, color="0.4", lw=0.8)
-    _mark_crossings(ax, result, "g")
+        ax.plot(result.speeds_m_s, values[m], marker=".", label=f"mode {m + 1}")
+    if which == "g":
+        ax.axhline(0.0, color="0.4", lw=0.8)
+    _mark_crossings(ax, result, which)
     ax.set_xlabel("airspeed V [m/s]")
-    ax.set_ylabel("damping g")
-    ax.set_title(title or "V-g (p-k)")
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()
@@ -45,25 +46,16 @@ def plot_vg(result: PkResult, path: str | Path, title: str = "") -> Path:
     fig.savefig(path, dpi=120)
     plt.close(fig)
     return path
+
+
+def plot_vg(result: PkResult, path: str | Path, title: str = "") -> Path:
+    """V-g diagram (damping g vs airspeed per mode) as a PNG; crossings marked."""
+    return _plot_vs_speed(result, result.g, "g", "damping g", title or "V-g (p-k)", path)
 
 
 def plot_vf(result: PkResult, path: str | Path, title: str = "") -> Path:
     """V-f diagram (frequency Im(p)/2pi vs airspeed per mode) as a PNG; crossings marked."""
-    plt = _pyplot()
-    fig, ax = plt.subplots(figsize=(7, 4.5))
-    for m in range(result.n_modes):
-        ax.plot(result.speeds_m_s, result.f_hz[m], marker=".", label=f"mode {m + 1}")
-    _mark_crossings(ax, result, "f")
-    ax.set_xlabel("airspeed V [m/s]")
-    ax.set_ylabel("frequency f [Hz]")
-    ax.set_title(title or "V-f (p-k)")
-    ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    path = Path(path)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return _plot_vs_speed(result, result.f_hz, "f", "frequency f [Hz]", title or "V-f (p-k)", path)
 
 
 def plot_flutter_mode(structural_model, crossing: Crossing, path: str | Path) -> Path:
