@@ -123,7 +123,7 @@ class RigNode(Node):
             self.get_logger().warning(f"fast wait set unavailable ({exc}); using the executor")
             self._fast = None
 
-    def spin_some(self, timeout_s: float, slow_period_s: float = 0.02) -> None:
+    def spin_some(self, timeout_s: float, slow_period_s: float = 0.05) -> None:
         """Wait for and handle messages: the hot ones directly, the rest every ``slow_period_s``."""
         if self._fast is None:
             self.executor_.spin_once(timeout_sec=timeout_s)
@@ -132,7 +132,7 @@ class RigNode(Node):
         now = time.perf_counter()
         if now >= self._next_slow_spin:
             self._next_slow_spin = now + slow_period_s
-            for _ in range(5):  # parameters, services, set-points, /diagnostics: a few per period
+            for _ in range(3):  # parameters, services, set-points, /diagnostics: a few per period
                 self.executor_.spin_once(timeout_sec=0)
 
     def _on_set_parameters(self, parameters) -> SetParametersResult:

@@ -21,6 +21,8 @@ from __future__ import annotations
 
 import ctypes
 import json
+import os
+import sys
 import threading
 import time
 from pathlib import Path
@@ -228,6 +230,9 @@ class PlantNode(RigNode):
             self.publish_diagnostics(now - state["t0"])
 
     def _run_real_time(self) -> None:
+        # the stepping thread needs the GIL on time: the default switch interval (5 ms) let the
+        # executor thread hold it through whole deadlines
+        sys.setswitchinterval(1e-4)
         self.thread = threading.Thread(target=self._real_time_loop, name="plant-rt", daemon=True)
         self.thread.start()
         diag = {"next": time.perf_counter(), "t0": time.perf_counter()}
@@ -241,6 +246,13 @@ class PlantNode(RigNode):
 
     def _real_time_loop(self) -> None:
         _set_timer_slack_ns(1)
+        priority = self.params["real_time_priority"]
+        if priority > 0:
+            try:
+                os.sched_setscheduler(threading.get_native_id(), os.SCHED_FIFO, os.sched_param(priority))
+            except (OSError, AttributeError) as exc:
+                self.get_logger().warning(f"real_time_priority={priority}: not permitted here ({exc}); "
+                                          "running with normal scheduling")
         while not (self.first_airspeed.wait(0.05) and self._subscribers_ok()):
             if self.stop_event.is_set():
                 return

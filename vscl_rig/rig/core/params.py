@@ -80,6 +80,13 @@ def at_most(limit: float) -> Check:
     return check
 
 
+def at_most_int(limit: int) -> Check:
+    def check(value) -> str | None:
+        return None if 0 <= value <= limit else f"must be in 0..{limit}"
+
+    return check
+
+
 def one_of(*choices: str) -> Check:
     def check(value) -> str | None:
         return None if value in choices else f"must be one of {', '.join(choices)}"
@@ -158,6 +165,8 @@ PLANT_PARAMS = [
     ParamSpec("real_time_factor", 1.0, "simulated seconds per wall second in real-time mode",
               at_most(100.0)),
     ParamSpec("lockstep", False, "wait for the controller's command and the tunnel's airspeed each step"),
+    ParamSpec("real_time_priority", 0, "real time: SCHED_FIFO priority of the stepping thread (1-99; "
+              "0 = normal scheduling; needs CAP_SYS_NICE, else a warning)", at_most_int(99)),
     ParamSpec("lockstep_timeout_s", 1.0, "lockstep: wall time to wait for a command/airspeed "
               "before treating it as stale", positive),
     ParamSpec("startup_timeout_s", 60.0, "lockstep: wall time to wait for the first command", positive),
