@@ -409,3 +409,34 @@ def test_launcher_sigint_stops_every_child(rig_model, domain, tmp_path):
 def test_topic_table_is_documented():
     text = (REPO / "docs" / "rig.md").read_text()
     assert topics.topic_table_markdown() in text
+
+
+def test_up_records_a_bag_with_every_lockstep_step(rig_model, domain, tmp_path):
+    """``vscl-rig up --record``: the recorder starts first, the plant waits for it, nothing is lost."""
+    from rosbags.highlevel import AnyReader
+
+    from vscl_rig.rig.launcher import recorder_command
+
+    if recorder_command() is None:
+        pytest.skip("the recorder node is not installed")
+    path, model = rig_model
+    profile = write_profile(tmp_path / "p.yaml", 0.9 * model.flutter_speed_m_s, [{"hold": {"duration_s": 0.5}}])
+    bag = tmp_path / "bag"
+    code, result, stderr = run_rig_cli(["--model", str(path), "--profile", str(profile), "--lockstep",
+                                        "--record", str(bag), "--quiet", "--timeout", "300",
+                                        "--log-dir", str(tmp_path / "logs")],
+                                       dict(__import__("os").environ), timeout_s=400)
+    assert code == 0, stderr
+    assert result["bag"] == str(bag.resolve())
+    with AnyReader([bag]) as reader:
+        counts = {c.topic: c.msgcount for c in reader.connections}
+        stamps = sorted({msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
+                         for c, _, raw in reader.messages([c for c in reader.connections
+                                                          if c.topic == "/plant/state"])
+                         for msg in [reader.deserialize(raw, c.msgtype)]})
+    print(counts)
+    dt_ns = int(round(1e9 / 1000.0))
+    assert stamps[0] == 0
+    assert stamps == list(range(0, stamps[-1] + 1, dt_ns))  # no step missing
+    assert stamps[-1] // dt_ns >= result["steps"] - 1
+    assert counts.get("/rig/config") == 1

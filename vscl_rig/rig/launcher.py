@@ -250,23 +250,27 @@ class RigLauncher:
         return {n: p.returncode for n, p in self.processes.items() if p.poll() is not None}
 
     def stop(self, sigint_wait_s: float = 8.0, sigterm_wait_s: float = 3.0) -> dict[str, int]:
-        """SIGINT all, wait, SIGTERM the rest, wait, SIGKILL; return the exit codes."""
-        for sig, wait_s in ((signal.SIGINT, sigint_wait_s), (signal.SIGTERM, sigterm_wait_s),
-                            (signal.SIGKILL, 5.0)):
-            alive = [p for p in self.processes.values() if p.poll() is None]
-            if not alive:
-                break
-            for p in alive:
-                try:
-                    p.send_signal(sig)
-                except ProcessLookupError:
-                    pass
-            end = time.monotonic() + wait_s
-            for p in alive:
-                try:
-                    p.wait(timeout=max(0.0, end - time.monotonic()))
-                except subprocess.TimeoutExpired:
-                    pass
+        """SIGINT, wait, SIGTERM, wait, SIGKILL; the nodes first, then the recorder (so that it
+        drains everything they published before closing the bag). Return the exit codes."""
+        groups = [[n for n in self.processes if n != "recorder"], [n for n in self.processes if n == "recorder"]]
+        for group in groups:
+            procs = [self.processes[n] for n in group]
+            for sig, wait_s in ((signal.SIGINT, sigint_wait_s), (signal.SIGTERM, sigterm_wait_s),
+                                (signal.SIGKILL, 5.0)):
+                alive = [p for p in procs if p.poll() is None]
+                if not alive:
+                    break
+                for p in alive:
+                    try:
+                        p.send_signal(sig)
+                    except ProcessLookupError:
+                        pass
+                end = time.monotonic() + wait_s
+                for p in alive:
+                    try:
+                        p.wait(timeout=max(0.0, end - time.monotonic()))
+                    except subprocess.TimeoutExpired:
+                        pass
         for log in self._logs.values():
             log.close()
         return {n: p.returncode for n, p in self.processes.items()}
