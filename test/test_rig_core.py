@@ -318,3 +318,30 @@ def test_node_param_files_match_specs():
         assert set(values) == {s.name for s in specs}, node
         typed = P.validate_params(specs, values, node)
         assert typed == {s.name: s.default for s in specs}, node
+
+
+def test_frozen_k_plant_reproduces_pk_eigenvalue(tmp_path):
+    """SPEC 6: the frozen-k A_a(V, k_crit) has the p-k eigenvalue of the tracked mode at that V."""
+    from rig_fixtures import RIG_MODEL, build_rig_model
+
+    from vscl_rig.rig.core.frozen_k import FrozenKPlant
+
+    if RIG_MODEL == "synthetic":
+        pytest.skip("the synthetic model has no p-k table")
+    _, model = build_rig_model(tmp_path)
+    fk = FrozenKPlant(model)
+    lo, hi = model.airspeed_range_m_s
+    for v in model.pk_speeds_m_s[(model.pk_speeds_m_s > lo) & (model.pk_speeds_m_s < hi)][::10]:
+        i = int(np.argmin(np.abs(model.pk_speeds_m_s - v)))
+        mode = int(np.argmax(model.pk_table[:, i, 2]))
+        p_pk = model.pk_table[mode, i, 4] + 1j * model.pk_table[mode, i, 5]
+        eig = np.linalg.eigvals(fk.state_matrix(float(v)))
+        nearest = eig[np.argmin(np.abs(eig - p_pk))]
+        print(f"V={v:6.1f} p-k {p_pk:.3f} frozen-k {nearest:.3f}")
+        assert abs(nearest - p_pk) < 0.02 * abs(p_pk) + 0.5
+    sim = PlantSimulator(fk, 1000.0)
+    sim.set_airspeed(0.9 * model.flutter_speed_m_s)
+    sim.set_initial_state(initial_state(fk, "mode1", 0.001))
+    for _ in range(100):
+        sim.step()
+    assert np.all(np.isfinite(sim.x)) and sim.x.size == 2 * model.n_modes

@@ -440,3 +440,62 @@ def test_up_records_a_bag_with_every_lockstep_step(rig_model, domain, tmp_path):
     assert stamps == list(range(0, stamps[-1] + 1, dt_ns))  # no step missing
     assert stamps[-1] // dt_ns >= result["steps"] - 1
     assert counts.get("/rig/config") == 1
+
+
+def test_tunnel_trip_latches_and_resets_by_topic_and_service(domain, tmp_path):
+    """The tunnel alone: a tip displacement over the limit trips it; set-points are ignored until a
+    reset (topic std_msgs/Empty, then service std_srvs/Trigger)."""
+    from geometry_msgs.msg import PointStamped
+    from std_msgs.msg import Empty, Float64
+    from std_srvs.srv import Trigger
+
+    from vscl_rig.rig.launcher import node_command
+
+    trip_m, safe_m_s, start_m_s = 0.01, 100.0, 150.0
+    tunnel = subprocess.Popen(node_command("tunnel") + [
+        "--ros-args", "-p", f"initial_airspeed_m_s:={start_m_s}", "-p", f"trip_amplitude_m:={trip_m}",
+        "-p", f"safe_airspeed_m_s:={safe_m_s}", "-p", "trip_ramp_rate_m_s2:=1000.0", "-p", "lockstep:=true"],
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    probe = Probe(domain, ["/diagnostics", "/tunnel/airspeed"])
+    try:
+        tip_pub = topics.create_publisher(probe.node, "/plant/tip_displacement")
+        setpoint_pub = topics.create_publisher(probe.node, "/tunnel/airspeed_setpoint")
+        reset_pub = topics.create_publisher(probe.node, "/tunnel/reset_trip")
+        client = probe.node.create_client(Trigger, topics.RESET_TRIP_SERVICE)
+        assert probe.wait_for(lambda: tip_pub.get_subscription_count() > 0 and client.service_is_ready(), 30,
+                              {"tunnel": tunnel})
+        step = {"k": 0}
+
+        def send_tip(z: float) -> None:
+            step["k"] += 1
+            msg = PointStamped()
+            msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(step["k"] * 10_000_000, 10**9)
+            msg.point.z = z
+            tip_pub.publish(msg)
+
+        def airspeed():
+            return probe.messages["/tunnel/airspeed"][-1].vector.x if probe.messages["/tunnel/airspeed"] else None
+
+        send_tip(0.0)
+        assert probe.wait_for(lambda: airspeed() == start_m_s, 20)
+        send_tip(2 * trip_m)
+        for _ in range(3):
+            send_tip(0.0)
+        assert probe.wait_for(lambda: probe.diag("tunnel", "tripped") == "true" and airspeed() == safe_m_s, 20)
+        setpoint_pub.publish(Float64(data=180.0))  # ignored while tripped
+        probe.spin(0.3)
+        send_tip(0.0)
+        assert probe.wait_for(lambda: probe.diag("tunnel", "setpoint_m_s") is not None, 20)
+        assert probe.wait_for(lambda: "ignored" in probe.diag("tunnel", "_message", ""), 20)
+        reset_pub.publish(Empty())
+        assert probe.wait_for(lambda: probe.diag("tunnel", "tripped") == "false", 20)
+        send_tip(2 * trip_m)  # trips again
+        assert probe.wait_for(lambda: probe.diag("tunnel", "tripped") == "true", 20)
+        future = client.call_async(Trigger.Request())
+        assert probe.wait_for(future.done, 20)
+        assert future.result().success
+        assert probe.wait_for(lambda: probe.diag("tunnel", "tripped") == "false", 20)
+    finally:
+        probe.close()
+        code = stop_process(tunnel)
+    assert code == 0

@@ -6,6 +6,8 @@
     model_file: ""
     # integration step rate (simulation time), Hz
     rate_hz: 1000.0
+    # 'rfa' (Roger model with lag states, default) or 'frozen_k' (k of the critical p-k mode at each V)
+    aero_model: "rfa"
     # /clock publication rate in simulation time (0 = every step)
     clock_rate_hz: 100.0
     # simulated seconds per wall second in real-time mode

@@ -32,6 +32,7 @@ import rclpy
 
 from vscl_rig.model.modelfile import file_sha256, load_plant_model
 from vscl_rig.rig import topics
+from vscl_rig.rig.core.frozen_k import FrozenKPlant
 from vscl_rig.rig.core.params import PLANT_PARAMS
 from vscl_rig.rig.core.plant_sim import HeldCommand, PlantSimulator, initial_state
 from vscl_rig.rig.core.timing import DeadlineClock, TimingStats
@@ -57,7 +58,8 @@ class PlantNode(RigNode):
 
             raise ConfigError("parameter plant.model_file='': set it to a model file from `vscl-rig build`")
         self.model_path = str(Path(p["model_file"]).resolve())
-        self.model = load_plant_model(self.model_path)
+        self.plant_model = load_plant_model(self.model_path)
+        self.model = FrozenKPlant(self.plant_model) if p["aero_model"] == "frozen_k" else self.plant_model
         self.sim = PlantSimulator(self.model, p["rate_hz"], p["airspeed_quantum_m_s"],
                                   p["divergence_limit_m"], p["tip_force_noise_rms_n"], p["noise_seed"])
         self.sim.set_initial_state(initial_state(self.model, p["initial_disturbance_shape"],
@@ -147,11 +149,12 @@ class PlantNode(RigNode):
         lo, hi = self.model.airspeed_range_m_s
         config = {
             "model_file": self.model_path, "model_sha256": file_sha256(self.model_path),
-            "plate": self.model.plate_name, "plate_config_sha256": self.model.config_sha256,
+            "plate": self.plant_model.plate_name, "plate_config_sha256": self.plant_model.config_sha256,
             "flutter_speed_m_s": self.model.flutter_speed_m_s, "airspeed_range_m_s": [lo, hi],
             "n_modes": self.model.n_modes, "n_lags": self.model.n_lags,
             "n_actuators": self.model.n_actuators, "n_sensors": self.model.n_sensors,
-            "voltage_limit_v": self.model.voltage_limit_v, "step_ns": self.sim.dt_ns,
+            "voltage_limit_v": self.plant_model.voltage_limit_v, "step_ns": self.sim.dt_ns,
+            "aero_model": self.params["aero_model"],
             "plant_parameters": self.params,
         }
         msg = topics.message_class("/rig/config")()

@@ -160,6 +160,8 @@ def check_runtime_change(specs: Iterable[ParamSpec], name: str, value: Any, node
 PLANT_PARAMS = [
     ParamSpec("model_file", "", "plant model file (.npz from `vscl-rig build`); required"),
     ParamSpec("rate_hz", 1000.0, "integration step rate (simulation time), Hz", at_most(20000.0)),
+    ParamSpec("aero_model", "rfa", "'rfa' (Roger model with lag states, default) or 'frozen_k' "
+              "(k of the critical p-k mode at each V)", one_of("rfa", "frozen_k")),
     ParamSpec("clock_rate_hz", 100.0, "/clock publication rate in simulation time (0 = every step)",
               non_negative),
     ParamSpec("real_time_factor", 1.0, "simulated seconds per wall second in real-time mode",

@@ -1,0 +1,81 @@
+"""Frozen-k aeroelastic plant (the source paper's "pseudo-transient" model), as a plant option.
+
+SPEC 6: at airspeed V, with k = k_crit(V) the reduced frequency of the p-k solution of the critical
+mode (largest damping g) at V,
+
+    A_a(V) = [[0, I], [-(Lambda - (rho V^2 / 2) QR(k)),  (rho V c_ref / (4 k)) QI(k)]]
+
+with ``Qhh(k) = QR + i QI`` interpolated linearly in k from the model file's table. No lag states:
+the state is ``[q, dq/dt]``. It is exact only at constant airspeed (k is frozen); the RFA model of
+:class:`~vscl_rig.model.plant.PlantModel` is the default because the airspeed changes during a run.
+:class:`FrozenKPlant` offers the part of the PlantModel interface the plant stepper uses.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from vscl_rig.errors import ModelError
+from vscl_rig.model.plant import PlantModel, zoh
+
+
+class FrozenKPlant:
+    """A PlantModel seen through the frozen-k model (same inputs, outputs and airspeed range).
+
+    Parameters
+    ----------
+    model : PlantModel
+        Needs ``qhh_table``/``k_table`` and the p-k table (``pk_speeds_m_s``, ``pk_table``).
+    """
+
+    def __init__(self, model: PlantModel):
+        if model.pk_table is None or model.pk_speeds_m_s is None:
+            raise ModelError("aero_model='frozen_k' needs the p-k table in the model file (rebuild it)")
+        self.base = model
+        self.n_modes = model.n_modes
+        self.n_lags = 0
+        self.n_states = 2 * model.n_modes
+        self.n_actuators = model.n_actuators
+        self.n_sensors = model.n_sensors
+        self.airspeed_range_m_s = model.airspeed_range_m_s
+        self.flutter_speed_m_s = model.flutter_speed_m_s
+        self.tip_displacement_row = model.tip_displacement_row
+        self.tip_position_m = model.tip_position_m
+        self.sensor_output = model.sensor_output
+        self.plate_name = model.plate_name
+        damping = model.pk_table[:, :, 2]  # (n, nv): g per mode and speed
+        critical = np.argmax(damping, axis=0)
+        self._k_crit = model.pk_table[critical, np.arange(critical.size), 1]
+
+    def reduced_frequency(self, airspeed_m_s: float) -> float:
+        """k of the critical p-k mode at V (linear in V between the p-k speeds)."""
+        return float(np.interp(airspeed_m_s, self.base.pk_speeds_m_s, self._k_crit))
+
+    def state_matrix(self, airspeed_m_s: float) -> np.ndarray:
+        m = self.base
+        m.check_airspeed(airspeed_m_s)
+        n = m.n_modes
+        k = max(self.reduced_frequency(airspeed_m_s), 1e-6)
+        qhh = np.empty((n, n), complex)
+        flat = m.qhh_table.reshape(m.k_table.size, -1)
+        qhh.flat[:] = [np.interp(k, m.k_table, flat[:, j].real) + 1j * np.interp(k, m.k_table, flat[:, j].imag)
+                       for j in range(n * n)]
+        rho, c = m.air_density_kg_m3, m.reference_chord_m
+        A = np.zeros((2 * n, 2 * n))
+        A[:n, n:] = np.eye(n)
+        A[n:, :n] = -(m.modal_stiffness - 0.5 * rho * airspeed_m_s**2 * qhh.real)  # SPEC 6: frozen-k
+        A[n:, n:] = (rho * airspeed_m_s * c / (4.0 * k)) * qhh.imag
+        return A
+
+    def input_matrix(self) -> np.ndarray:
+        n = self.n_modes
+        B = np.zeros((2 * n, self.n_actuators + 1))
+        B[n:, : self.n_actuators] = self.base.actuator_input
+        B[n:, self.n_actuators] = self.base.tip_force_input
+        return B
+
+    def output_matrix(self) -> np.ndarray:
+        return self.base.output_matrix()[:, : 2 * self.n_modes]
+
+    def discrete(self, airspeed_m_s: float, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
+        return zoh(self.state_matrix(airspeed_m_s), self.input_matrix(), dt_s)
