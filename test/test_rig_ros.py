@@ -499,3 +499,15 @@ def test_tunnel_trip_latches_and_resets_by_topic_and_service(domain, tmp_path):
         probe.close()
         code = stop_process(tunnel)
     assert code == 0
+
+
+def test_up_exits_non_zero_when_a_node_dies(rig_model, domain, tmp_path):
+    path, _ = rig_model
+    code, result, stderr = run_rig_cli(["--model", str(path), "--no-profile", "--timeout", "120",
+                                        "--param", "controller.voltage_limit_v=-1.0",
+                                        "--log-dir", str(tmp_path / "logs")],
+                                       dict(__import__("os").environ), timeout_s=200)
+    assert code == 3, stderr
+    assert result["end_reason"] == "node_died" and result["node_exit_codes"]["controller"] == 2
+    assert "controller.voltage_limit_v=-1.0: must be > 0" in stderr  # the node's log tail is shown
+    assert all(c is not None for c in result["node_exit_codes"].values())

@@ -12,8 +12,8 @@
     max_airspeed_m_s: 400.0
     # safety trip when |tip displacement| exceeds this, m (run time: yes)
     trip_amplitude_m: 0.01
-    # ramp-down rate after a trip, m/s^2 (run time: yes)
-    trip_ramp_rate_m_s2: 20.0
+    # ramp-down rate after a trip, m/s^2 (an emergency stop: above the flutter speed the amplitude grows until V is below it) (run time: yes)
+    trip_ramp_rate_m_s2: 100.0
     # airspeed the tunnel ramps down to after a trip (run time: yes)
     safe_airspeed_m_s: 100.0
     # airspeed publication rate in simulation time (real-time mode; lockstep publishes every step)

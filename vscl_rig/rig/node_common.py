@@ -210,7 +210,12 @@ def run_node(node_factory: Callable[[], RigNode], prog: str, args: list[str] | N
         print(f"{prog}: error: {exc}", file=sys.stderr, flush=True)
         return 2
     except Exception:
-        if not rclpy.ok():  # rclpy raises from a take/wait interrupted by the shutdown: a clean stop
+        # rclpy's signal thread shuts the context down while this thread may be inside a take or a
+        # wait, which then raises (e.g. "Unable to convert call argument"): that is a clean stop
+        end = time.monotonic() + 1.0
+        while rclpy.ok() and time.monotonic() < end:
+            time.sleep(0.01)
+        if not rclpy.ok():
             return 0
         raise
     finally:

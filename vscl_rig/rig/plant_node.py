@@ -75,6 +75,7 @@ class PlantNode(RigNode):
         self.first_airspeed = threading.Event()
         self.stop_event = threading.Event()
         self.thread: threading.Thread | None = None
+        self.thread_error: BaseException | None = None
         self.waiting_for = ""
 
         self.clock_pub = topics.create_publisher(self, "/clock")
@@ -236,7 +237,7 @@ class PlantNode(RigNode):
         # the stepping thread needs the GIL on time: the default switch interval (5 ms) let the
         # executor thread hold it through whole deadlines
         sys.setswitchinterval(1e-4)
-        self.thread = threading.Thread(target=self._real_time_loop, name="plant-rt", daemon=True)
+        self.thread = threading.Thread(target=self._real_time_thread, name="plant-rt", daemon=True)
         self.thread.start()
         diag = {"next": time.perf_counter(), "t0": time.perf_counter()}
         while rclpy.ok() and self.thread.is_alive():
@@ -246,6 +247,14 @@ class PlantNode(RigNode):
                 self.waiting_for = "airspeed" if not self.first_airspeed.is_set() else (
                     "subscribers" if not self._subscribers_ok() else "")
             self._diagnostics_due(diag)
+        if self.thread_error is not None:
+            raise self.thread_error
+
+    def _real_time_thread(self) -> None:
+        try:
+            self._real_time_loop()
+        except BaseException as exc:  # noqa: BLE001 - re-raised in the main thread
+            self.thread_error = exc
 
     def _real_time_loop(self) -> None:
         _set_timer_slack_ns(1)

@@ -225,7 +225,8 @@ TUNNEL_PARAMS = [
               positive, runtime=True),
     ParamSpec("trip_amplitude_m", 0.01, "safety trip when |tip displacement| exceeds this, m",
               positive, runtime=True),
-    ParamSpec("trip_ramp_rate_m_s2", 20.0, "ramp-down rate after a trip, m/s^2", positive, runtime=True),
+    ParamSpec("trip_ramp_rate_m_s2", 100.0, "ramp-down rate after a trip, m/s^2 (an emergency stop: "
+              "above the flutter speed the amplitude grows until V is below it)", positive, runtime=True),
     ParamSpec("safe_airspeed_m_s", 100.0, "airspeed the tunnel ramps down to after a trip",
               non_negative, runtime=True),
     ParamSpec("rate_hz", 100.0, "airspeed publication rate in simulation time (real-time mode; "

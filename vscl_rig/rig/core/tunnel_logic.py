@@ -158,7 +158,7 @@ class TunnelLogic:
 
     def __init__(self, profile: AirspeedProfile | None, initial_airspeed_m_s: float = 0.0,
                  setpoint_rate_m_s2: float = 2.0, max_airspeed_m_s: float = 400.0,
-                 trip_amplitude_m: float = 0.01, trip_ramp_rate_m_s2: float = 20.0,
+                 trip_amplitude_m: float = 0.01, trip_ramp_rate_m_s2: float = 100.0,
                  safe_airspeed_m_s: float = 100.0, amplitude_window_s: float = 0.1):
         self.profile = profile
         self.setpoint_rate_m_s2 = setpoint_rate_m_s2
