@@ -479,7 +479,7 @@ def test_tunnel_trip_latches_and_resets_by_topic_and_service(domain, tmp_path):
         send_tip(0.0)
         assert probe.wait_for(lambda: airspeed() == start_m_s, 20)
         send_tip(2 * trip_m)
-        for _ in range(3):
+        for _ in range(10):  # 10 ms apart at 1000 m/s^2: down to the safe airspeed
             send_tip(0.0)
         assert probe.wait_for(lambda: probe.diag("tunnel", "tripped") == "true" and airspeed() == safe_m_s, 20)
         setpoint_pub.publish(Float64(data=180.0))  # ignored while tripped
