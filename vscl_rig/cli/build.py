@@ -57,6 +57,7 @@ def run(args: argparse.Namespace) -> int:
         "rfa_max_error": report.rfa_max_error,
         "airspeed_range_m_s": list(plant.airspeed_range_m_s),
         "n_states": plant.n_states,
+        "closed_loop_verified_max_m_s": plant.extras["closed_loop_verified_max_m_s"],
         "schedule_airspeeds_m_s": plant.schedule.airspeeds_m_s,
         "timings_s": report.timings_s,
     }
@@ -71,4 +72,6 @@ def run(args: argparse.Namespace) -> int:
     print(f"  divergence speed    {fmt(plant.divergence_speed_m_s, 'm/s')}")
     print(f"  airspeed range      {plant.airspeed_range_m_s[0]:g} - {plant.airspeed_range_m_s[1]:g} m/s, "
           f"{plant.n_states} states, schedule at {plant.schedule.airspeeds_m_s.size} airspeeds")
+    print(f"  closed loop (observer-based, RFA plant) verified stable up to "
+          f"{fmt(plant.extras['closed_loop_verified_max_m_s'], 'm/s')}")
     return 0
