@@ -52,6 +52,8 @@ class DiagnosticsWatcher:
         self.node = rclpy.create_node("bench_rig", context=self.context)
         self.status: dict[str, dict[str, str]] = {}
         self.stamps: dict[str, float] = {}
+        self.offsets: list[tuple[float, float]] = []  # (wall s, simulated s) of the plant's reports
+        self.record_offsets = False
         topics.create_subscription(self.node, "/diagnostics", self._on)
         from rclpy.executors import SingleThreadedExecutor
 
@@ -64,6 +66,9 @@ class DiagnosticsWatcher:
             name = s.name.split("/", 1)[-1]
             self.status[name] = {kv.key: kv.value for kv in s.values}
             self.stamps[name] = time.monotonic()
+            if name == "plant" and self.record_offsets:
+                v = self.status[name]
+                self.offsets.append((float(v["wall_time_s"]), float(v["sim_time_s"])))
 
     def spin_until(self, condition, timeout_s: float) -> bool:
         end = time.monotonic() + timeout_s
@@ -90,21 +95,24 @@ def write_hold_profile(path: Path, airspeed_m_s: float, duration_s: float) -> Pa
     return path
 
 
-def run_real_time(model_file: str, airspeed_m_s: float, duration_s: float, rate_hz: float, work: Path) -> dict:
+def run_real_time(model_file: str, airspeed_m_s: float, duration_s: float, rate_hz: float, work: Path,
+                  priority: int = 0) -> dict:
     profile = write_hold_profile(work / "rt.yaml", airspeed_m_s, duration_s + 3600.0)
     launcher = RigLauncher(LaunchOptions(model_file=model_file, profile_file=str(profile), quiet=True,
                                          log_dir=str(work / "rt_logs"),
-                                         overrides={"plant": {"rate_hz": rate_hz}}))
+                                         overrides={"plant": {"rate_hz": rate_hz,
+                                                              "real_time_priority": priority}}))
     watcher = DiagnosticsWatcher()
     try:
         launcher.start()
         if not watcher.spin_until(lambda: watcher.plant("steps") > 0, 60):
             raise RuntimeError(f"the plant never started; logs in {launcher.log_dir}")
         watcher.spin_until(lambda: False, 1.0)  # past the start-up transient
-        sim0, wall0 = watcher.plant("sim_time_s"), watcher.plant("wall_time_s")
         cpu0 = {n: cpu_seconds(p.pid) for n, p in launcher.processes.items()}
         t0 = time.monotonic()
+        watcher.record_offsets = True
         watcher.spin_until(lambda: time.monotonic() - t0 >= duration_s, duration_s + 5)
+        watcher.record_offsets = False
         cpu1 = {n: cpu_seconds(p.pid) for n, p in launcher.processes.items()}
         elapsed = time.monotonic() - t0
         last = dict(watcher.status.get("plant", {}))
@@ -112,12 +120,20 @@ def run_real_time(model_file: str, airspeed_m_s: float, duration_s: float, rate_
     finally:
         watcher.close()
         codes = launcher.stop()
-    sim1, wall1 = float(last["sim_time_s"]), float(last["wall_time_s"])
+    import numpy as np
+
+    # a report can be taken in the middle of a stall (the plant has not caught up yet): use the
+    # median offset of the first and of the last fifth of the reports, and a fit for the rate
+    wall, sim = np.array(watcher.offsets).T
+    fifth = max(1, wall.size // 5)
+    offset = sim - wall
+    slope = np.polyfit(wall, sim, 1)[0]
     return {
-        "rate_hz": rate_hz, "duration_s": sim1 - sim0,
-        "achieved_rate_hz": (sim1 - sim0) * rate_hz / (wall1 - wall0),
-        "rate_error_percent": 100.0 * ((sim1 - sim0) / (wall1 - wall0) - 1.0),
-        "drift_ms": 1e3 * ((sim1 - wall1) - (sim0 - wall0)),
+        "rate_hz": rate_hz, "duration_s": float(sim[-1] - sim[0]), "real_time_priority": priority,
+        "achieved_rate_hz": slope * rate_hz,
+        "rate_error_percent": 100.0 * (slope - 1.0),
+        "drift_ms": 1e3 * float(np.median(offset[-fifth:]) - np.median(offset[:fifth])),
+        "max_lag_ms": -1e3 * float(np.min(offset - np.median(offset))),
         "jitter_p50_us": float(last["jitter_p50_us"]), "jitter_p99_us": float(last["jitter_p99_us"]),
         "jitter_max_us": float(last["jitter_max_us"]), "overruns": int(float(last["overruns"])),
         "longest_gap_ms": float(last["longest_gap_ms"]),
@@ -154,6 +170,8 @@ def main() -> int:
     parser.add_argument("--lockstep-sim-s", type=float, default=10.0, help="lockstep run, simulated s")
     parser.add_argument("--rate-hz", type=float, default=1000.0)
     parser.add_argument("--airspeed-fraction", type=float, default=0.9, help="x the flutter speed")
+    parser.add_argument("--priority", type=int, default=0,
+                        help="plant real_time_priority (SCHED_FIFO of its stepping thread; 0 = normal)")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     args = parser.parse_args()
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
@@ -169,7 +187,7 @@ def main() -> int:
         save_plant_model(build_plant_model(REPO / "config" / "plates" / "bkwd1.yaml"), model_file)
     model = load_plant_model(model_file)
     airspeed = args.airspeed_fraction * (model.flutter_speed_m_s or model.airspeed_range_m_s[1])
-    rt = run_real_time(model_file, airspeed, args.duration, args.rate_hz, work)
+    rt = run_real_time(model_file, airspeed, args.duration, args.rate_hz, work, args.priority)
     ls = run_lockstep(model_file, airspeed, args.lockstep_sim_s, args.rate_hz, work)
     result = {"machine": {"cpus": os.cpu_count(), "load_average": os.getloadavg()},
               "model": model.plate_name, "airspeed_m_s": airspeed, "real_time": rt, "lockstep": ls}
@@ -178,8 +196,8 @@ def main() -> int:
     else:
         print(f"model {model.plate_name}, airspeed {airspeed:.1f} m/s, load average {os.getloadavg()}")
         print(f"real time {rt['rate_hz']:g} Hz over {rt['duration_s']:.1f} s simulated:")
-        for key in ("achieved_rate_hz", "rate_error_percent", "drift_ms", "jitter_p50_us", "jitter_p99_us",
-                    "jitter_max_us", "overruns", "longest_gap_ms", "latency_p50_ms", "latency_p99_ms"):
+        for key in ("achieved_rate_hz", "rate_error_percent", "drift_ms", "max_lag_ms", "jitter_p50_us",
+                    "jitter_p99_us", "jitter_max_us", "overruns", "longest_gap_ms", "latency_p50_ms", "latency_p99_ms"):
             print(f"  {key:22s} {rt[key]:.4g}")
         for node, cpu in rt["cpu_percent"].items():
             print(f"  cpu {node:18s} {cpu:.1f} %")
