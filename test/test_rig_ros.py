@@ -207,9 +207,9 @@ def test_controller_sigkill_plant_zeros_command_and_tunnel_trips(rig_model, doma
         ("tripped", tripped), ("trip airspeed m/s", tunnel.get("trip_airspeed_m_s")),
         ("plant stale events", plant.get("stale_events")), ("plant voltage after", plant.get("actuator_voltage_v")),
         ("exit codes", codes)])
-    assert stale and tripped and still_running
-    assert int(plant["stale_events"]) >= 1 and plant["diverged"] == "false"
-    assert json.loads(plant["actuator_voltage_v"]) == [0.0] * model.n_actuators
+    assert stale and tripped and still_running, (plant, tunnel)
+    assert int(plant["stale_events"]) >= 1 and plant["diverged"] == "false", (plant, tunnel)
+    assert json.loads(plant["actuator_voltage_v"]) == [0.0] * model.n_actuators, plant
     assert codes["controller"] == -signal.SIGKILL
     assert all(codes[n] == 0 for n in ("plant", "sensor", "tunnel")), codes
 
