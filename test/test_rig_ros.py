@@ -406,9 +406,13 @@ def test_launcher_sigint_stops_every_child(rig_model, domain, tmp_path):
     assert all(code is not None for code in result["node_exit_codes"].values())
 
 
-def test_topic_table_is_documented():
+def test_topic_table_and_parameters_are_documented():
+    from vscl_rig.rig.core.params import NODE_PARAMS, param_table_markdown
+
     text = (REPO / "docs" / "rig.md").read_text()
     assert topics.topic_table_markdown() in text
+    for node in NODE_PARAMS:
+        assert param_table_markdown(node) in text, f"regenerate the {node} table in docs/rig.md"
 
 
 def test_up_records_a_bag_with_every_lockstep_step(rig_model, domain, tmp_path):
