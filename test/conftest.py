@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+from contextlib import contextmanager
 from pathlib import Path
 
 import pytest
@@ -39,3 +40,28 @@ def fresh_gaf_cache(tmp_path_factory):
     mp.setenv("VSCL_RIG_CACHE", str(tmp_path_factory.mktemp("cache")))
     yield
     mp.undo()
+
+
+@contextmanager
+def held_ros_domain():
+    """A ROS_DOMAIN_ID that no other process on this machine holds while the context lasts
+    (``domain_coordinator``: it binds a port per domain, released on exit)."""
+    import domain_coordinator
+
+    with domain_coordinator.domain_id() as domain_id:
+        yield domain_id
+
+
+def ros_environment(domain_id: int) -> dict[str, str]:
+    """Environment for ROS child processes: own domain, localhost-only discovery, one BLAS thread."""
+    env = dict(os.environ)
+    env.update({"ROS_DOMAIN_ID": str(domain_id), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
+                "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "PYTHONUNBUFFERED": "1", "MPLBACKEND": "Agg"})
+    return env
+
+
+@pytest.fixture(scope="module")
+def ros_env():
+    """An environment dict with a ROS_DOMAIN_ID held for the whole test module."""
+    with held_ros_domain() as domain_id:
+        yield ros_environment(domain_id)

@@ -100,7 +100,6 @@ def build_synthetic_model() -> PlantModel:
 # ================================================================================================
 # Real-process ROS helpers
 
-import itertools  # noqa: E402
 import os  # noqa: E402
 import signal  # noqa: E402
 import subprocess  # noqa: E402
@@ -109,24 +108,6 @@ import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
-_domain_counter = itertools.count()
-
-
-def allocate_domain_id() -> int:
-    """A ROS_DOMAIN_ID for one test: domain_coordinator if installed, else from the pid (1..100)."""
-    try:
-        import domain_coordinator  # noqa: F401 - not installed on these machines
-
-        return int(next(iter(domain_coordinator.domain_id())))
-    except Exception:  # noqa: BLE001 - fall back to a pid-derived id
-        return 1 + (os.getpid() * 7 + 13 * next(_domain_counter)) % 100
-
-
-def ros_environment(domain_id: int) -> dict[str, str]:
-    env = dict(os.environ)
-    env.update({"ROS_DOMAIN_ID": str(domain_id), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
-                "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "PYTHONUNBUFFERED": "1"})
-    return env
 
 
 def stop_process(proc: subprocess.Popen, sigint_wait_s: float = 5.0) -> int:

@@ -8,10 +8,7 @@ Needs `vscl-rig build` and `vscl-rig up` (other issues); skipped with the reason
 
 from __future__ import annotations
 
-import fcntl
 import json
-import os
-import random
 import subprocess
 import sys
 from pathlib import Path
@@ -35,22 +32,6 @@ def _subcommands() -> set[str]:
     return set()
 
 
-@pytest.fixture(scope="module")
-def ros_env():
-    ids = list(range(200, 230))
-    random.shuffle(ids)
-    for domain_id in ids:
-        lock = open(f"/tmp/vscl_rig_ros_domain_{domain_id}.lock", "w")
-        try:
-            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            lock.close()
-            continue
-        yield dict(os.environ, ROS_DOMAIN_ID=str(domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
-                   MPLBACKEND="Agg")
-        lock.close()
-        return
-    pytest.fail("no free ROS_DOMAIN_ID in 200..229")
 
 
 def test_rig_open_loop_ramp_flutter_onset(ros_env, tmp_path):

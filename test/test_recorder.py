@@ -6,9 +6,6 @@ a timeout of at least 10 s; processes are always torn down (SIGINT, then SIGTERM
 
 from __future__ import annotations
 
-import fcntl
-import os
-import random
 import signal
 import subprocess
 import sys
@@ -31,24 +28,6 @@ TYPES = {"/plant/state": "sensor_msgs/msg/JointState",
          "/tunnel/airspeed": "geometry_msgs/msg/Vector3Stamped", "/rig/config": "std_msgs/msg/String"}
 
 
-@pytest.fixture(scope="module")
-def ros_env():
-    """An environment with a ROS_DOMAIN_ID no other test session on this machine holds."""
-    ids = list(range(100, 200))
-    random.shuffle(ids)
-    for domain_id in ids:
-        lock = open(f"/tmp/vscl_rig_ros_domain_{domain_id}.lock", "w")
-        try:
-            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            lock.close()
-            continue
-        env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
-                   PYTHONUNBUFFERED="1")
-        yield env
-        lock.close()
-        return
-    pytest.fail("no free ROS_DOMAIN_ID in 100..199")
 
 
 class Proc:

@@ -15,14 +15,13 @@ import sys
 
 import numpy as np
 import pytest
+from conftest import held_ros_domain, ros_environment
 from rig_fixtures import (
     REPO,
     RIG_MODEL,
     SCENARIOS,
     Probe,
-    allocate_domain_id,
     build_rig_model,
-    ros_environment,
     run_rig_cli,
     stop_process,
     write_profile,
@@ -44,10 +43,11 @@ def rig_model(tmp_path_factory):
 
 @pytest.fixture
 def domain(monkeypatch):
-    domain_id = allocate_domain_id()
-    for key, value in ros_environment(domain_id).items():
-        monkeypatch.setenv(key, value)
-    return domain_id
+    """A ROS_DOMAIN_ID of this test's own (held by domain_coordinator until the test ends)."""
+    with held_ros_domain() as domain_id:
+        for key, value in ros_environment(domain_id).items():
+            monkeypatch.setenv(key, value)
+        yield domain_id
 
 
 def _common_args(model_path, profile, tmp_path) -> list[str]:
