@@ -202,3 +202,22 @@ def test_lqr_kalman_offset_and_schedule_interpolation(bkwd1_plant):
     v0, v1 = sched.airspeeds_m_s[5], sched.airspeeds_m_s[6]
     np.testing.assert_array_equal(sched.interpolate(v0)[2], sched.K[5])
     np.testing.assert_allclose(sched.interpolate(0.5 * (v0 + v1))[2], 0.5 * (sched.K[5] + sched.K[6]))
+
+
+def test_delay_margin_matches_time_simulation(bkwd1_plant):
+    """The eigenvalue-based delay margin of the schedule check agrees with delayed time simulations."""
+    plant, _ = bkwd1_plant
+    from vscl_rig.model.build import delay_margin_steps
+
+    V = 210.0
+    A, B, K, L = plant.schedule.interpolate(V)
+    margin = delay_margin_steps(plant, dict(A=A, B=B, C=plant.schedule.design_C, K=K, L=L), V, 1000.0)
+    assert margin >= 1
+    # small disturbance (linear regime, far from saturation): margin steps late recovers, one more diverges
+    x0 = initial_state(plant, "flutter", 1e-5)
+    ok = simulate(plant, V, x0, duration_s=3.0, command_delay_steps=margin)
+    bad = simulate(plant, V, x0, duration_s=3.0, command_delay_steps=margin + 1)
+    print(f"delay margin at {V} m/s: {margin} step(s); final amplitudes {ok.final_amplitude_m():.3g} / "
+          f"{bad.final_amplitude_m():.3g} m from 1e-5 m")
+    assert ok.final_amplitude_m() < 1e-5
+    assert bad.final_amplitude_m() > 1e-5

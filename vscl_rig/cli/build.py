@@ -74,4 +74,9 @@ def run(args: argparse.Namespace) -> int:
           f"{plant.n_states} states, schedule at {plant.schedule.airspeeds_m_s.size} airspeeds")
     print(f"  closed loop (observer-based, RFA plant) verified stable up to "
           f"{fmt(plant.extras['closed_loop_verified_max_m_s'], 'm/s')}")
+    margins = [(c["airspeed_m_s"], c["delay_margin_steps"]) for c in plant.extras["schedule_checks"]]
+    rate = options.control_rate_hz
+    print("  extra loop delay tolerated at " + ", ".join(
+        f"{v:g} m/s: {1e3 * m / rate:g} ms" for v, m in margins if plant.flutter_speed_m_s is None
+        or 0.9 * plant.flutter_speed_m_s <= v <= 1.2 * plant.flutter_speed_m_s))
     return 0

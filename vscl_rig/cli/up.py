@@ -51,7 +51,7 @@ def run(args) -> int:
         overrides.setdefault(node, {})[name] = value
     profile = args.profile
     if profile is None and not args.no_profile:
-        profile = str(config_dir() / "profiles" / "ramp_150_260.yaml")
+        profile = str(config_dir() / "profiles" / "ramp_150_220.yaml")
     options = LaunchOptions(model_file=_model_file(args), profile_file=profile, open_loop=args.open_loop,
                             lockstep=args.lockstep, record_bag=args.record, overrides=overrides,
                             timeout_s=args.timeout, log_dir=args.log_dir, quiet=args.quiet)
@@ -72,7 +72,7 @@ def add_parser(subparsers) -> None:
     p.add_argument("--model", metavar="FILE", help="plant model file (default: build it for --plate)")
     p.add_argument("--model-dir", default="out/models", help="where --plate models are built")
     p.add_argument("--profile", metavar="FILE",
-                   help="tunnel ramp profile (default config/profiles/ramp_150_260.yaml)")
+                   help="tunnel ramp profile (default config/profiles/ramp_150_220.yaml)")
     p.add_argument("--no-profile", action="store_true",
                    help="no profile: the tunnel follows /tunnel/airspeed_setpoint (stop with Ctrl-C)")
     p.add_argument("--open-loop", action="store_true", help="controller disabled (0 V)")

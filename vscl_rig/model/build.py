@@ -160,9 +160,12 @@ def separation_poles(plant: PlantModel, design: dict, airspeed_m_s: float) -> np
     return np.linalg.eigvals(np.vstack([top, bottom]))
 
 
-def sampled_closed_loop_radius(plant: PlantModel, design: dict, airspeed_m_s: float, rate_hz: float) -> float:
+def sampled_closed_loop_radius(plant: PlantModel, design: dict, airspeed_m_s: float, rate_hz: float,
+                               extra_delay_steps: int = 0) -> float:
     """Spectral radius of the rig's sampled loop: ZOH plant, the controller node's held-input observer
-    (x_hat+ = Ad_o x_hat + Bd_o [u; y] with y, u of the previous sample), u = -K x_hat. < 1: stable."""
+    (x_hat+ = Ad_o x_hat + Bd_o [u; y] with y, u of the previous sample), u = -K x_hat, and the command
+    reaching the plant ``extra_delay_steps`` steps late (the observer is fed the command it sent).
+    Below 1: stable."""
     from vscl_rig.model.plant import zoh
 
     dt = 1.0 / rate_hz
@@ -172,9 +175,30 @@ def sampled_closed_loop_radius(plant: PlantModel, design: dict, airspeed_m_s: fl
     A, B, C, K, L = (design[x] for x in ("A", "B", "C", "K", "L"))
     Ado, Bdo = zoh(A - L @ C, np.hstack([B, L]), dt)
     Bu, By = Bdo[:, : B.shape[1]], Bdo[:, B.shape[1] :]
-    top = np.hstack([Ad, -Bd @ K])
-    bottom = np.hstack([By @ Cp, Ado - Bu @ K])
-    return float(np.max(np.abs(np.linalg.eigvals(np.vstack([top, bottom])))))
+    nx, no, na, d = Ad.shape[0], Ado.shape[0], K.shape[0], extra_delay_steps
+    M = np.zeros((nx + no + d * na, nx + no + d * na))  # state: plant, estimate, delay line of commands
+    M[:nx, :nx] = Ad
+    M[nx : nx + no, :nx] = By @ Cp
+    M[nx : nx + no, nx : nx + no] = Ado - Bu @ K
+    if d == 0:
+        M[:nx, nx : nx + no] = -Bd @ K
+    else:
+        line = nx + no
+        M[line : line + na, nx : nx + no] = -K  # newest command enters the delay line
+        for j in range(1, d):
+            M[line + j * na : line + (j + 1) * na, line + (j - 1) * na : line + j * na] = np.eye(na)
+        M[:nx, line + (d - 1) * na : line + d * na] = Bd  # the oldest reaches the plant
+    return float(np.max(np.abs(np.linalg.eigvals(M))))
+
+
+def delay_margin_steps(plant: PlantModel, design: dict, airspeed_m_s: float, rate_hz: float,
+                       max_steps: int = 10) -> int:
+    """Extra loop delay (whole steps) the sampled loop tolerates beyond the rig's one-sample design delay;
+    -1 if it is unstable even without."""
+    for d in range(max_steps + 1):
+        if sampled_closed_loop_radius(plant, design, airspeed_m_s, rate_hz, d) >= 1.0:
+            return d - 1
+    return max_steps
 
 
 def build_plant_model(config: PlateConfig | str | Path, options: BuildOptions | None = None,
@@ -273,6 +297,7 @@ def build_with_report(config: PlateConfig | str | Path, options: BuildOptions | 
                            design_closed_loop_max_re=float(np.max(np.linalg.eigvals(d["A"] - d["B"] @ d["K"]).real)),
                            rfa_closed_loop_max_re=float(np.max(sep.real)),
                            sampled_radius=sampled_closed_loop_radius(plant, d, float(v), options.control_rate_hz),
+                           delay_margin_steps=delay_margin_steps(plant, d, float(v), options.control_rate_hz),
                            pbh_ctrb_min=float(d["ctrb"].mu.min()), pbh_obsv_min=float(d["obsv"].mu.min()),
                            raw_ctrb_cond=d["ctrb"].raw_matrix_condition,
                            max_gain_v=float(np.max(np.abs(d["K"])))))

@@ -38,7 +38,8 @@ class ClosedLoopRun:
 
 def simulate(plant: PlantModel, airspeed_m_s: float, x0: np.ndarray | None = None, duration_s: float = 2.0,
              dt_s: float = 1e-3, closed_loop: bool = True, voltage_limit_v: float | None = None,
-             tip_impulse_n_s: float = 0.0, tip_force_n=None, divergence_tip_m: float = 1.0) -> ClosedLoopRun:
+             tip_impulse_n_s: float = 0.0, tip_force_n=None, divergence_tip_m: float = 1.0,
+             command_delay_steps: int = 0) -> ClosedLoopRun:
     """Simulate the RFA plant at fixed V with the saturated observer-based controller.
 
     Parameters
@@ -47,6 +48,7 @@ def simulate(plant: PlantModel, airspeed_m_s: float, x0: np.ndarray | None = Non
     tip_impulse_n_s : impulse at the tip at t = 0 (added to the modal velocities)
     tip_force_n : callable t -> force [N] at the tip (held over each step), optional
     divergence_tip_m : stop and flag divergence beyond this tip displacement
+    command_delay_steps : the command reaches the plant this many steps late (loop latency)
     """
     from vscl_rig.rig.core.controller_law import ObserverController
 
@@ -65,6 +67,7 @@ def simulate(plant: PlantModel, airspeed_m_s: float, x0: np.ndarray | None = Non
     tip = np.zeros(steps + 1)
     volts = np.zeros((steps + 1, na))
     diverged = False
+    pending = [np.zeros(na)] * command_delay_steps  # commands in flight, oldest first
     for i in range(steps + 1):
         y = C @ x
         tip[i] = y[0]
@@ -73,6 +76,9 @@ def simulate(plant: PlantModel, airspeed_m_s: float, x0: np.ndarray | None = Non
             t, tip, volts = t[: i + 1], tip[: i + 1], volts[: i + 1]
             break
         u = controller.update(i * dt_ns, y[1:], airspeed_m_s, enabled=closed_loop)
+        if command_delay_steps:
+            pending.append(u)
+            u = pending.pop(0)
         volts[i] = u
         force = 0.0 if tip_force_n is None else float(tip_force_n(t[i]))
         x = Ad @ x + Bd @ np.concatenate([u, [force]])
