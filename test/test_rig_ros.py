@@ -411,6 +411,7 @@ def test_topic_table_and_parameters_are_documented():
 
     text = (REPO / "docs" / "rig.md").read_text()
     assert topics.topic_table_markdown() in text
+    assert topics.topic_table_markdown() in (REPO / "README.md").read_text(), "regenerate the README topic table"
     for node in NODE_PARAMS:
         assert param_table_markdown(node) in text, f"regenerate the {node} table in docs/rig.md"
 
@@ -432,16 +433,22 @@ def test_up_records_a_bag_with_every_lockstep_step(rig_model, domain, tmp_path):
                                        dict(__import__("os").environ), timeout_s=400)
     assert code == 0, stderr
     assert result["bag"] == str(bag.resolve())
+    data_topics = ["/plant/state", "/plant/tip_displacement", "/sensor/voltage", "/controller/actuator_voltage",
+                   "/tunnel/airspeed"]
+    stamps = {}
     with AnyReader([bag]) as reader:
         counts = {c.topic: c.msgcount for c in reader.connections}
-        stamps = sorted({msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
-                         for c, _, raw in reader.messages([c for c in reader.connections
-                                                          if c.topic == "/plant/state"])
-                         for msg in [reader.deserialize(raw, c.msgtype)]})
+        for c, _, raw in reader.messages([c for c in reader.connections if c.topic in data_topics]):
+            msg = reader.deserialize(raw, c.msgtype)
+            stamps.setdefault(c.topic, set()).add(msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec)
     print(counts)
     dt_ns = int(round(1e9 / 1000.0))
-    assert stamps[0] == 0
-    assert stamps == list(range(0, stamps[-1] + 1, dt_ns))  # no step missing
+    n_steps = max(max(v) for v in stamps.values()) // dt_ns
+    for topic in data_topics:  # every step on every data topic, from the very first one
+        got = sorted(stamps[topic])
+        assert got[0] == 0, (topic, got[:3])
+        assert got == list(range(0, n_steps * dt_ns + 1, dt_ns))[: len(got)] and len(got) >= n_steps, topic
+    stamps = sorted(stamps["/plant/state"])
     assert stamps[-1] // dt_ns >= result["steps"] - 1
     assert counts.get("/rig/config") == 1
 

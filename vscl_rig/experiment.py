@@ -1,33 +1,28 @@
-"""The main job: the default rig experiment (README's first command).
+"""The main job: the default rig experiment (the README's first command).
 
-Steps, each skipped with a message when its brick is not there yet:
-1. modes of the default plate (bkwd1);
-2. build the plant model file (``vscl-rig build``) into ``out/bkwd1.npz``;
-3. run the rig graph in lockstep with a closed-loop ramp through the flutter speed, recording a bag;
-4. analyse the bag into a report.
+1. ``vscl-rig build`` the plant model file of the plate (default bkwd1) into ``out/<plate>.npz``;
+2. ``vscl-rig up``: the rig graph (tunnel, plant, sensor, controller, recorder; one process each), closed
+   loop, the tunnel ramping through the flutter speed to 1.1 x it (``config/profiles/ramp_150_220.yaml``),
+   every topic recorded into a bag;
+3. ``vscl-rig analyze`` the bag into a report (damping and frequency vs airspeed over the p-k curves);
+4. print where the model file, the bag and the report are.
+
+The graph runs in lockstep by default: every command is applied at the step it answers, so the result
+is the same on any machine. ``--real-time`` runs it against the wall clock at 1 kHz instead; on a
+2-core shared machine the loop latency (1-5 ms) exceeds the 1-2 ms of extra delay the controller
+tolerates above the flutter speed, and the tunnel's safety trip stops the run (see README, Timing).
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
+import time
 from pathlib import Path
 
-from vscl_rig.cli import SUBCOMMANDS
 from vscl_rig.cli import main as cli_main
 
 REPO = Path(__file__).resolve().parents[1]
-DEFAULT_PLATE = "bkwd1"
-
-
-def _available(name: str) -> bool:
-    import importlib
-
-    try:
-        importlib.import_module(f"vscl_rig.cli.{name}")
-        return True
-    except ModuleNotFoundError:
-        return False
 
 
 def _run(argv: list[str]) -> int:
@@ -36,38 +31,37 @@ def _run(argv: list[str]) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--plate", default=DEFAULT_PLATE)
+    parser = argparse.ArgumentParser(prog="run_experiment", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--plate", default="bkwd1", help="plate config name under config/plates (default bkwd1)")
+    parser.add_argument("--profile", default=str(REPO / "config" / "profiles" / "ramp_150_220.yaml"),
+                        help="tunnel profile (default: ramp 150 -> 220 m/s at 2 m/s^2)")
     parser.add_argument("--out", default=str(REPO / "out"), help="output folder (model file, bag, report)")
+    parser.add_argument("--real-time", action="store_true", help="run the graph in real time, not lockstep")
+    parser.add_argument("--open-loop", action="store_true", help="controller disabled")
     args = parser.parse_args(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    plate = str(REPO / "config" / "plates" / f"{args.plate}.yaml")
+    stamp = time.strftime("%Y%m%d_%H%M%S")
+    plate = REPO / "config" / "plates" / f"{args.plate}.yaml"
     model_file = out / f"{args.plate}.npz"
-    bag = out / f"{args.plate}_closed_loop_bag"
-    report = out / f"{args.plate}_report"
-    steps = [["modes", plate]]
-    if _available("build"):
-        steps.append(["build", plate, "-o", str(model_file)])
-    if _available("up") and _available("build"):
-        steps.append(["up", "--plate", args.plate, "--model", str(model_file), "--lockstep", "--record", str(bag)])
-    if _available("analyze") and _available("up"):
-        steps.append(["analyze", str(bag), "--model", str(model_file), "--report", str(report)])
-    missing = [s for s in SUBCOMMANDS if not _available(s)]
-    if missing:
-        print(f"[experiment] not built yet, skipped: {', '.join(missing)}", flush=True)
-    for argv_step in steps:
-        rc = _run(argv_step)
+    loop = "open" if args.open_loop else "closed"
+    bag = out / f"{args.plate}_{loop}_loop_{stamp}"
+    report = out / f"{args.plate}_{loop}_loop_{stamp}_report"
+    up = ["up", "--plate", args.plate, "--model", str(model_file), "--profile", args.profile, "--record", str(bag)]
+    up += [] if args.real_time else ["--lockstep"]
+    up += ["--open-loop"] if args.open_loop else []
+    steps = [["build", str(plate), "-o", str(model_file)], up,
+             ["analyze", str(bag), "--model", str(model_file), "--report", str(report)]]
+    for step_argv in steps:
+        rc = _run(step_argv)
         if rc != 0:
-            print(f"[experiment] step `vscl-rig {argv_step[0]}` failed with exit code {rc}", file=sys.stderr)
+            print(f"[experiment] `vscl-rig {step_argv[0]}` failed with exit code {rc}", file=sys.stderr)
             return rc
     print("\n[experiment] done.")
-    if model_file.exists():
-        print(f"  model file: {model_file}")
-    if bag.exists():
-        print(f"  bag:        {bag}")
-    if report.exists():
-        print(f"  report:     {report}")
+    print(f"  model file: {model_file}")
+    print(f"  bag:        {bag}")
+    print(f"  report:     {report / 'report.md'}")
     return 0
 
 

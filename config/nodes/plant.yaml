@@ -20,7 +20,7 @@
     lockstep_timeout_s: 1.0
     # lockstep: wall time to wait for the first command
     startup_timeout_s: 60.0
-    # wait until /plant/state has this many subscribers before step 1 (the sensor; +1 per recorder or probe that must not miss the start)
+    # wait until /plant/state and /plant/tip_displacement have this many subscribers each before step 1 (sensor, tunnel; +1 per recorder or probe that must not miss the start)
     start_min_subscribers: 1
     # real-time: a command older than this (wall s) is stale and the actuator voltage goes to zero (run time: yes)
     command_timeout_s: 0.05

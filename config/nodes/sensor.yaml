@@ -16,3 +16,5 @@
     adc_range_v: 100.0
     # lockstep graph (sample every plant step)
     lockstep: false
+    # publish the first sample only once /sensor/voltage has this many subscribers (the controller; +1 per recorder that must not miss the start)
+    start_min_subscribers: 1

@@ -208,8 +208,8 @@ class RigLauncher:
             params["model_file"] = self.model_file
         if name in NODES and o.lockstep:
             params["lockstep"] = True
-        if name == "plant" and self.recorder:
-            params["start_min_subscribers"] = 2  # the sensor and the recorder
+        if name in ("plant", "sensor") and self.recorder:
+            params["start_min_subscribers"] = 2  # one rig subscriber (sensor/tunnel, controller) + the recorder
         if name == "sensor" and o.lockstep:
             params["sample_rate_hz"] = 0.0
         if name == "controller":

@@ -294,7 +294,9 @@ class PlantNode(RigNode):
             clock.advance(due)
 
     def _subscribers_ok(self) -> bool:
-        return self.state_pub.get_subscription_count() >= self.params["start_min_subscribers"]
+        # the state (sensor) and the tip displacement (tunnel) each have one rig subscriber, +1 per recorder
+        need = self.params["start_min_subscribers"]
+        return self.state_pub.get_subscription_count() >= need and self.tip_pub.get_subscription_count() >= need
 
     def _have_command(self, t_ns: int) -> bool:
         return self.command.stamp_ns is not None and self.command.stamp_ns >= t_ns

@@ -48,6 +48,8 @@ class SensorNode(RigNode):
         if t_ns == self.last_stamp_ns and self.samples:
             self.pub.publish(self._msg)  # a re-sent state (start-up): re-send the same sample
             return
+        if not self.samples and self.pub.get_subscription_count() < self.params["start_min_subscribers"]:
+            return  # not every subscriber matched yet: the plant re-sends its first state (lockstep)
         if not self.clock.due(t_ns):
             return
         q = np.asarray(msg.position, float)

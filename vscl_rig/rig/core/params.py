@@ -172,8 +172,9 @@ PLANT_PARAMS = [
     ParamSpec("lockstep_timeout_s", 1.0, "lockstep: wall time to wait for a command/airspeed "
               "before treating it as stale", positive),
     ParamSpec("startup_timeout_s", 60.0, "lockstep: wall time to wait for the first command", positive),
-    ParamSpec("start_min_subscribers", 1, "wait until /plant/state has this many subscribers before "
-              "step 1 (the sensor; +1 per recorder or probe that must not miss the start)", non_negative),
+    ParamSpec("start_min_subscribers", 1, "wait until /plant/state and /plant/tip_displacement have "
+              "this many subscribers each before step 1 (sensor, tunnel; +1 per recorder or probe that must not "
+              "miss the start)", non_negative),
     ParamSpec("command_timeout_s", 0.05, "real-time: a command older than this (wall s) is stale and "
               "the actuator voltage goes to zero", positive, runtime=True),
     ParamSpec("airspeed_quantum_m_s", 0.01, "airspeed resolution of the cached discretisations "
@@ -200,6 +201,8 @@ SENSOR_PARAMS = [
     ParamSpec("adc_range_v", 100.0, "ADC input range +/-, V (clipped; bkwd1: about 7 V per mm of "
               "flutter-mode tip displacement)", positive),
     ParamSpec("lockstep", False, "lockstep graph (sample every plant step)"),
+    ParamSpec("start_min_subscribers", 1, "publish the first sample only once /sensor/voltage has this many "
+              "subscribers (the controller; +1 per recorder that must not miss the start)", non_negative),
 ]
 
 CONTROLLER_PARAMS = [
