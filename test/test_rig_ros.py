@@ -257,11 +257,11 @@ def test_lockstep_equals_offline_simulation(rig_model, domain, tmp_path):
         "plant": {"rate_hz": SC["rate_hz"], "airspeed_quantum_m_s": 0.0, "noise_seed": noise_seed,
                   "initial_disturbance_m": SC["default_disturbance_m"],
                   "tip_force_noise_rms_n": SC["tip_noise_rms_n"],
-                  "start_min_subscribers": 2},  # the sensor and this test's probe
+                  "start_min_subscribers": 2},  # sensor / tunnel, and this test's probe on both plant topics
         "sensor": {"noise_rms_v": 0.0, "adc_lsb_v": 0.0, "adc_range_v": 1e9},
         "controller": {"airspeed_quantum_m_s": 0.0},
         "tunnel": {"max_airspeed_m_s": 1e4, "trip_amplitude_m": 100.0}}
-    probe = Probe(domain, ["/plant/state", "/tunnel/airspeed"])
+    probe = Probe(domain, ["/plant/state", "/plant/tip_displacement", "/tunnel/airspeed"])
     launcher = RigLauncher(LaunchOptions(model_file=str(path), profile_file=str(profile), lockstep=True,
                                          overrides=overrides, log_dir=str(tmp_path / "logs"), quiet=True))
     try:
