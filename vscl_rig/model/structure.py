@@ -76,19 +76,24 @@ def element_dofs(elements: np.ndarray) -> np.ndarray:
     return (N_DOF_NODE * elements[:, :, None] + np.arange(N_DOF_NODE)).reshape(elements.shape[0], N_DOF)
 
 
+def _gauss_point_data(config: PlateConfig, xy_e: np.ndarray, masks: dict, include_patches: bool, order: int):
+    """Shape functions (p, 8), their X/Y derivatives (E, p, 8, 2), weights x det J (E, p) and the section
+    properties at the points of an order x order Gauss rule (variable stiffness: they depend on Y)."""
+    pts, wts = gauss_rule(order)
+    N, dN = shape_functions(pts[:, 0], pts[:, 1])
+    det_j, dN_xy = physical_derivatives(xy_e, dN)
+    y_gp = np.einsum("pn,en->ep", N, xy_e[:, :, 1])
+    return N, dN_xy, det_j * wts, section_properties(config, y_gp, masks, include_patches)
+
+
 def assemble(config: PlateConfig, mesh: PlateMesh, include_patches: bool = True) -> AssembledSystem:
     """Vectorised assembly of Kdd, M and the piezo couplings over all elements and Gauss points."""
     xy_e = mesh.nodes_xy[mesh.elements]  # (E, 8, 2)
     masks = patch_element_masks(config, mesh) if include_patches else {}
 
     # full integration: membrane / bending / coupling, mass, piezo
-    pts, wts = gauss_rule(FULL_ORDER)
-    N, dN = shape_functions(pts[:, 0], pts[:, 1])
-    det_j, dN_xy = physical_derivatives(xy_e, dN)
-    y_gp = np.einsum("pn,en->ep", N, xy_e[:, :, 1])
-    props = section_properties(config, y_gp, masks, include_patches)
+    N, dN_xy, dv, props = _gauss_point_data(config, xy_e, masks, include_patches, FULL_ORDER)
     Bm, Bb, _ = strain_matrices(N, dN_xy)
-    dv = det_j * wts  # (E, p)
     # SPEC 2: [N; M] = [A B; B D] [eps0; kappa]
     Ke = np.einsum("ep,epai,epab,epbj->eij", dv, Bm, props.A, Bm, optimize=True)
     KmB = np.einsum("ep,epai,epab,epbj->eij", dv, Bm, props.B, Bb, optimize=True)
@@ -106,13 +111,9 @@ def assemble(config: PlateConfig, mesh: PlateMesh, include_patches: bool = True)
     Me = np.einsum("ep,pai,epab,pbj->eij", dv, Nu, inertia, Nu, optimize=True)
 
     # selective reduced integration of the transverse shear
-    pts_s, wts_s = gauss_rule(SHEAR_ORDER)
-    Ns, dNs = shape_functions(pts_s[:, 0], pts_s[:, 1])
-    det_js, dNs_xy = physical_derivatives(xy_e, dNs)
-    y_gs = np.einsum("pn,en->ep", Ns, xy_e[:, :, 1])
-    props_s = section_properties(config, y_gs, masks, include_patches)
+    Ns, dNs_xy, dv_s, props_s = _gauss_point_data(config, xy_e, masks, include_patches, SHEAR_ORDER)
     _, _, Bs = strain_matrices(Ns, dNs_xy)
-    Ke += np.einsum("ep,epai,epab,epbj->eij", det_js * wts_s, Bs, props_s.As, Bs, optimize=True)
+    Ke += np.einsum("ep,epai,epab,epbj->eij", dv_s, Bs, props_s.As, Bs, optimize=True)
 
     dofs = element_dofs(mesh.elements)
     ndof = N_DOF_NODE * mesh.n_nodes
