@@ -22,22 +22,7 @@ ROOT = Path(__file__).resolve().parents[1]
 VSCL_RIG = [sys.executable, "-m", "vscl_rig.cli"]
 
 
-def _subcommands() -> set[str]:
-    from vscl_rig.cli import build_parser
-
-    parser = build_parser()
-    for action in parser._actions:  # argparse keeps the subparsers here
-        if hasattr(action, "choices") and isinstance(action.choices, dict):
-            return set(action.choices)
-    return set()
-
-
-
-
 def test_rig_open_loop_ramp_flutter_onset(ros_env, tmp_path):
-    missing = {"build", "up"} - _subcommands()
-    if missing:
-        pytest.skip(f"`vscl-rig {' / '.join(sorted(missing))}` not available yet (other issues)")
     model_file = tmp_path / "bkwd1.npz"
     build = subprocess.run([*VSCL_RIG, "build", "bkwd1", "-o", model_file, "--json"], cwd=ROOT, env=ros_env,
                            capture_output=True, text=True, timeout=1800)

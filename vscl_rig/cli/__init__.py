@@ -17,24 +17,14 @@ from vscl_rig.errors import VsclError
 SUBCOMMANDS = ["modes", "flutter", "transient", "control", "build", "up", "analyze"]
 
 
-class _Parser(argparse.ArgumentParser):
-    """argparse parser whose usage errors exit with code 2 and one line (argparse's own behaviour)."""
-
-
 def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(
+    parser = argparse.ArgumentParser(
         prog="vscl-rig",
         description="Emulated flutter-suppression wind-tunnel rig for VSCL plates with AFC patches.",
     )
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in SUBCOMMANDS:
-        try:
-            module = importlib.import_module(f"vscl_rig.cli.{name}")
-        except ModuleNotFoundError as exc:  # a subcommand not built yet
-            if exc.name == f"vscl_rig.cli.{name}":
-                continue
-            raise
-        module.add_parser(sub)
+        importlib.import_module(f"vscl_rig.cli.{name}").add_parser(sub)
     return parser
 
 
