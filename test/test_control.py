@@ -14,8 +14,8 @@ from vscl_rig.model.config import load_plate_config
 from vscl_rig.model.flutter import flutter_analysis
 from vscl_rig.model.flutter_control import envelope_rate, frozen_k_case
 from vscl_rig.model.modelfile import load_plant_model, save_plant_model
+from vscl_rig.model.plant import initial_state
 from vscl_rig.model.statespace import ModalModel, rfa_statespace
-from vscl_rig.rig.core.plant_sim import initial_state
 
 SPEEDS = np.arange(30.0, 320.0 + 1e-9, 5.0)
 

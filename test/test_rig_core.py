@@ -11,9 +11,11 @@ import yaml
 from rig_fixtures import build_synthetic_model
 
 from vscl_rig.errors import ConfigError, ModelError
+from vscl_rig.model.observer import ObserverController
+from vscl_rig.model.plant import critical_mode_state, initial_state
 from vscl_rig.rig.core import params as P
-from vscl_rig.rig.core.controller_law import ObserverController, Watchdog
-from vscl_rig.rig.core.plant_sim import HeldCommand, PlantSimulator, critical_mode_state, initial_state
+from vscl_rig.rig.core.controller_law import Watchdog
+from vscl_rig.rig.core.plant_sim import HeldCommand, PlantSimulator
 from vscl_rig.rig.core.sensor_model import SampleClock, SensorModel
 from vscl_rig.rig.core.timing import DeadlineClock, TimingStats
 from vscl_rig.rig.core.tunnel_logic import AirspeedProfile, TunnelLogic, load_profile

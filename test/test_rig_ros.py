@@ -220,7 +220,7 @@ def _offline_lockstep(model, rate_hz, airspeeds, n_steps, disturbance_m, noise_r
     x[k+1] = Ad(V_k) x_k + Bd(V_k) [u_k; F_k];  y_k = Cs q_k;  observer and u_k = sat(-K(V_k) x_hat_k)
     with x_hat propagated over each step by the ZOH of (A - L C, [B, L]) at the previous sample's V.
     """
-    from vscl_rig.rig.core.plant_sim import initial_state
+    from vscl_rig.model.plant import initial_state
 
     dt_ns = int(round(1e9 / rate_hz))
     dt = dt_ns * 1e-9

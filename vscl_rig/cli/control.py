@@ -73,7 +73,7 @@ def run(args: argparse.Namespace) -> int:
     run_sat = None
     if args.input == "voltage":
         from vscl_rig.model.closedloop import simulate
-        from vscl_rig.rig.core.plant_sim import initial_state
+        from vscl_rig.model.plant import initial_state
 
         lo_v, hi_v = plant.airspeed_range_m_s
         if not lo_v <= args.speed <= hi_v:

@@ -207,3 +207,45 @@ def zoh(A: np.ndarray, B: np.ndarray, dt_s: float) -> tuple[np.ndarray, np.ndarr
     aug[:nx, nx:] = B
     phi = scipy.linalg.expm(aug * dt_s)
     return phi[:nx, :nx], phi[:nx, nx:]
+
+
+def critical_mode_state(model: PlantModel, airspeed_m_s: float) -> np.ndarray:
+    """Real state vector of the least-stable eigenvector of A(V), scaled to unit tip displacement."""
+    eigvals, eigvecs = np.linalg.eig(model.state_matrix(airspeed_m_s))
+    oscillatory = np.abs(eigvals.imag) > 1e-9
+    candidates = np.where(oscillatory)[0] if oscillatory.any() else np.arange(eigvals.size)
+    i = candidates[np.argmax(eigvals[candidates].real)]
+    v = eigvecs[:, i]
+    tip = model.output_matrix()[0] @ v
+    if abs(tip) < 1e-300:
+        raise ModelError(f"the critical mode at {airspeed_m_s:g} m/s has no tip displacement")
+    v = v * (abs(tip) / tip)  # phase so that the tip component is real and positive
+    x = v.real
+    return x / (model.output_matrix()[0] @ x)
+
+
+def initial_state(model: PlantModel, shape: str, tip_displacement_m: float) -> np.ndarray:
+    """Initial disturbance: ``shape`` 'flutter', 'modeN' or 'none', scaled to a tip displacement.
+
+    'flutter' uses the least-stable eigenvector of A at the model's flutter speed (or at the top of
+    the airspeed range if the model has none); 'modeN' displaces modal coordinate N only.
+    """
+    x = np.zeros(model.n_states)
+    if shape == "none" or tip_displacement_m == 0:
+        return x
+    if shape == "flutter":
+        lo, hi = model.airspeed_range_m_s
+        v_ref = model.flutter_speed_m_s
+        if v_ref is None or not lo <= v_ref <= hi:
+            v_ref = hi
+        return tip_displacement_m * critical_mode_state(model, v_ref)
+    if shape.startswith("mode"):
+        i = int(shape[4:]) - 1
+        if not 0 <= i < model.n_modes:
+            raise ModelError(f"initial_disturbance_shape={shape!r}: the model has {model.n_modes} modes")
+        phi = model.tip_displacement_row[i]
+        if phi == 0:
+            raise ModelError(f"initial_disturbance_shape={shape!r}: mode {i + 1} has no tip displacement")
+        x[i] = tip_displacement_m / phi
+        return x
+    raise ModelError(f"initial_disturbance_shape={shape!r}: must be 'flutter', 'modeN' or 'none'")

@@ -18,8 +18,9 @@ import rclpy
 
 from vscl_rig.errors import ConfigError
 from vscl_rig.model.modelfile import load_plant_model
+from vscl_rig.model.observer import ObserverController
 from vscl_rig.rig import topics
-from vscl_rig.rig.core.controller_law import ObserverController, Watchdog
+from vscl_rig.rig.core.controller_law import Watchdog
 from vscl_rig.rig.core.params import CONTROLLER_PARAMS
 from vscl_rig.rig.node_common import OK, WARN, RigNode, run_node, set_stamp, stamp_to_ns
 

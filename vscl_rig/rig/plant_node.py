@@ -31,10 +31,11 @@ import numpy as np
 import rclpy
 
 from vscl_rig.model.modelfile import file_sha256, load_plant_model
+from vscl_rig.model.plant import initial_state
 from vscl_rig.rig import topics
 from vscl_rig.rig.core.frozen_k import FrozenKPlant
 from vscl_rig.rig.core.params import PLANT_PARAMS
-from vscl_rig.rig.core.plant_sim import HeldCommand, PlantSimulator, initial_state
+from vscl_rig.rig.core.plant_sim import HeldCommand, PlantSimulator
 from vscl_rig.rig.core.timing import DeadlineClock, TimingStats
 from vscl_rig.rig.node_common import ERROR, OK, WARN, RigNode, run_node, set_stamp, stamp_to_ns
 

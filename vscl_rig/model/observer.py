@@ -1,0 +1,108 @@
+"""Observer-based gain-scheduled controller law, as the rig's controller node runs it (no ROS).
+
+SPEC 6: ``u = -K(V) x_hat`` saturated at +/- ``voltage_limit_v``; the observer
+``x_hat' = (A - L C) x_hat + B u + L y`` runs on the design model of the schedule (the RFA model
+with its lag states by default, see :mod:`vscl_rig.model.build`),
+with u (the applied, saturated command) and y held over each sample interval, discretised exactly
+(ZOH) over the actual interval between sensor stamps. The schedule (A, B, K, L) is interpolated in
+airspeed (``ControllerSchedule.interpolate``) at the airspeed quantised to ``airspeed_quantum_m_s``.
+When disabled the command is 0 V and the observer keeps running with u = 0 (bumpless enabling).
+"""
+
+from __future__ import annotations
+
+from collections import OrderedDict
+
+import numpy as np
+
+from vscl_rig.errors import ModelError
+from vscl_rig.model.plant import ControllerSchedule, zoh
+
+
+class ObserverController:
+    """Discrete-time emulation of the continuous observer + state feedback.
+
+    Parameters
+    ----------
+    schedule : ControllerSchedule
+    voltage_limit_v : float
+        Saturation of each actuator voltage, +/- V.
+    airspeed_quantum_m_s : float
+        Resolution of the cached discretisations (0: exact).
+    reset_gap_s : float
+        A gap between samples longer than this resets the estimate to zero (after a sensor outage
+        the held-input propagation is meaningless).
+    """
+
+    def __init__(self, schedule: ControllerSchedule, voltage_limit_v: float = 1000.0,
+                 airspeed_quantum_m_s: float = 0.01, reset_gap_s: float = 0.1, cache_size: int = 4096):
+        if schedule is None:
+            raise ModelError("the model file has no controller schedule (rebuild it with `vscl-rig build`)")
+        self.schedule = schedule
+        self.voltage_limit_v = float(voltage_limit_v)
+        self.airspeed_quantum_m_s = float(airspeed_quantum_m_s)
+        self.reset_gap_ns = int(reset_gap_s * 1e9)
+        self.n_design = schedule.design_A.shape[-1]
+        self.n_actuators = schedule.design_B.shape[-1]
+        self.n_sensors = schedule.design_C.shape[0]
+        self._cache: OrderedDict = OrderedDict()
+        self._cache_size = cache_size
+        self.saturated_samples = 0
+        self.max_abs_unsaturated_v = 0.0
+        self.resets = 0
+        self.reset()
+
+    def reset(self) -> None:
+        self.x_hat = np.zeros(self.n_design)
+        self._t_prev_ns: int | None = None
+        self._u_prev = np.zeros(self.n_actuators)
+        self._y_prev = np.zeros(self.n_sensors)
+        self._v_prev = 0.0
+
+    def _quantised(self, airspeed_m_s: float) -> float:
+        q = self.airspeed_quantum_m_s
+        return airspeed_m_s if q <= 0 else round(airspeed_m_s / q) * q
+
+    def _observer_step(self, airspeed_m_s: float, dt_ns: int) -> tuple[np.ndarray, np.ndarray]:
+        key = (self._quantised(airspeed_m_s), dt_ns)
+        hit = self._cache.get(key)
+        if hit is not None:
+            self._cache.move_to_end(key)
+            return hit
+        A, B, _, L = self.schedule.interpolate(key[0])
+        C = self.schedule.design_C
+        pair = zoh(A - L @ C, np.hstack([B, L]), dt_ns * 1e-9)  # x_hat' = (A-LC) x_hat + B u + L y
+        self._cache[key] = pair
+        if len(self._cache) > self._cache_size:
+            self._cache.popitem(last=False)
+        return pair
+
+    def gain(self, airspeed_m_s: float) -> np.ndarray:
+        return self.schedule.interpolate(self._quantised(airspeed_m_s))[2]
+
+    def update(self, t_ns: int, y_v: np.ndarray, airspeed_m_s: float, enabled: bool = True) -> np.ndarray:
+        """Process the sensor sample at ``t_ns``; return the saturated command (n_act,) in V."""
+        y = np.asarray(y_v, float).reshape(-1)
+        if y.size != self.n_sensors:
+            raise ModelError(f"sensor sample has {y.size} voltages, the schedule expects {self.n_sensors}")
+        if self._t_prev_ns is not None:
+            dt_ns = t_ns - self._t_prev_ns
+            if dt_ns > self.reset_gap_ns:
+                self.resets += 1
+                self.reset()
+            elif dt_ns > 0:
+                Ad, Bd = self._observer_step(self._v_prev, dt_ns)
+                self.x_hat = Ad @ self.x_hat + Bd @ np.concatenate([self._u_prev, self._y_prev])
+        u_raw = -self.gain(airspeed_m_s) @ self.x_hat  # SPEC 6: u = -K x_hat (r = 0)
+        self.max_abs_unsaturated_v = max(self.max_abs_unsaturated_v, float(np.max(np.abs(u_raw))))
+        u = np.clip(u_raw, -self.voltage_limit_v, self.voltage_limit_v)
+        if np.any(u != u_raw):
+            self.saturated_samples += 1
+        if not enabled:
+            u = np.zeros_like(u)
+        if not np.all(np.isfinite(u)):  # a diverged estimate never reaches the actuator
+            self.resets += 1
+            self.reset()
+            u = np.zeros(self.n_actuators)
+        self._t_prev_ns, self._u_prev, self._y_prev, self._v_prev = t_ns, u, y, airspeed_m_s
+        return u
