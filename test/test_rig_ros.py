@@ -125,7 +125,8 @@ def test_big_disturbance_trips_safely(rig_model, domain, tmp_path, mode):
     probe = Probe(domain, ["/plant/state", "/plant/tip_displacement"])
     try:
         args = _common_args(path, profile, tmp_path) + [
-            "--lockstep", "--param", f"plant.initial_disturbance_m={SC['big_disturbance_m']}", *extra]
+            "--lockstep", "--param", f"plant.initial_disturbance_m={SC['big_disturbance_m']}",
+            "--param", "plant.start_min_subscribers=2", *extra]  # the plant waits for this test's probe too
         proc = subprocess.Popen([sys.executable, "-m", "vscl_rig.cli", "up", *args, "--json"],
                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=REPO)
         try:
