@@ -488,8 +488,12 @@ def test_tunnel_trip_latches_and_resets_by_topic_and_service(domain, tmp_path):
         def airspeed():
             return probe.messages["/tunnel/airspeed"][-1].vector.x if probe.messages["/tunnel/airspeed"] else None
 
-        send_tip(0.0)
-        assert probe.wait_for(lambda: airspeed() == start_m_s, 20)
+        def answered() -> bool:  # re-send until the probe's airspeed subscription has matched the tunnel
+            send_tip(0.0)
+            probe.spin(0.05)
+            return airspeed() == start_m_s
+
+        assert probe.wait_for(answered, 20)
         send_tip(2 * trip_m)
         for _ in range(10):  # 10 ms apart at 1000 m/s^2: down to the safe airspeed
             send_tip(0.0)
