@@ -114,7 +114,8 @@ def _critical(pk, airspeed_m_s: float) -> tuple[int, float]:
 
 
 def design_at(modal, gaf, pk, airspeed_m_s: float, rho: float, c_ref: float, options: BuildOptions) -> dict:
-    """Design model, gains and checks at one airspeed (see module docstring)."""
+    """Frozen-k design model, state-feedback gain, checks and (``luenberger_frozen_k``) observer at one
+    airspeed (see module docstring)."""
     from vscl_rig.model.flutter import frozen_k_state_matrix
 
     mode, k = _critical(pk, airspeed_m_s)
@@ -129,8 +130,10 @@ def design_at(modal, gaf, pk, airspeed_m_s: float, rho: float, c_ref: float, opt
     open_loop = np.linalg.eigvals(A)
     targets = cd.target_poles(open_loop, options.sigma, options.pole_rule)
     K = cd.place_gain(A, B, targets)
-    obs_targets = cd.observer_poles(targets, options.observer_factor, options.observer_min_real)
-    L = cd.observer_gain(A, C, obs_targets)
+    obs_targets = L = None  # kalman_rfa: the observer is built on the RFA model (rfa_observer_design)
+    if options.observer == "luenberger_frozen_k":
+        obs_targets = cd.observer_poles(targets, options.observer_factor, options.observer_min_real)
+        L = cd.observer_gain(A, C, obs_targets)
     return dict(A=A, B=B, C=C, K=K, L=L, k=k, mode=mode + 1, open_loop=open_loop, targets=targets,
                 observer_targets=obs_targets, ctrb=ctrb, obsv=obsv)
 
