@@ -5,10 +5,12 @@ Runs the real graph (one process per node, as ``vscl-rig up`` does) twice:
 
 1. real time, closed loop, the tunnel holding ``--airspeed-fraction`` x the flutter speed for
    ``--duration`` s: achieved step rate, period jitter (wake-up lateness) p50/p99/max, deadline misses
-   (overruns), the longest gap between steps, loop latency (plant state published -> actuator command
-   received by the plant, i.e. sensor-to-actuator through two DDS hops) p50/p99, CPU per node, and the
+   (overruns), the longest gap between steps, loop latency (the plant publishes the state at t_k ->
+   the actuator command answering it, stamped t_k, is received by the plant: sensor-to-actuator through
+   three DDS hops, plant -> sensor -> controller -> plant) p50/p99, CPU per node, and the
    drift of simulation time against wall time;
-2. lockstep for ``--lockstep-sim-s`` simulated seconds: speed as a multiple of real time.
+2. lockstep for ``--lockstep-sim-s`` simulated seconds: speed as a multiple of real time and CPU
+   per step of each node.
 
 Numbers come from the plant's /diagnostics (it measures itself) and /proc (CPU). Nothing is asserted:
 the machine is shared and noisy; compare with the issue's targets by eye. Example::
@@ -100,8 +102,8 @@ def run_real_time(model_file: str, airspeed_m_s: float, duration_s: float, rate_
     profile = write_hold_profile(work / "rt.yaml", airspeed_m_s, duration_s + 3600.0)
     launcher = RigLauncher(LaunchOptions(model_file=model_file, profile_file=str(profile), quiet=True,
                                          log_dir=str(work / "rt_logs"),
-                                         overrides={"plant": {"rate_hz": rate_hz,
-                                                              "real_time_priority": priority}}))
+                                         real_time_priority=priority,
+                                         overrides={"plant": {"rate_hz": rate_hz}}))
     watcher = DiagnosticsWatcher()
     try:
         launcher.start()
@@ -138,6 +140,8 @@ def run_real_time(model_file: str, airspeed_m_s: float, duration_s: float, rate_
         "jitter_max_us": float(last["jitter_max_us"]), "overruns": int(float(last["overruns"])),
         "longest_gap_ms": float(last["longest_gap_ms"]),
         "latency_p50_ms": float(last["latency_p50_ms"]), "latency_p99_ms": float(last["latency_p99_ms"]),
+        "latency_max_ms": float(last["latency_max_ms"]), "late_commands": int(float(last["late_commands"])),
+        "steps": int(float(last["steps"])),
         "cpu_percent": {n: 100.0 * (cpu1[n] - cpu0[n]) / elapsed for n in cpu0},
         "stale_events": int(float(last["stale_events"])),
         "controller_samples": int(float(controller.get("samples", "0"))),
@@ -153,14 +157,21 @@ def run_lockstep(model_file: str, airspeed_m_s: float, sim_s: float, rate_hz: fl
     watcher = DiagnosticsWatcher()
     try:
         launcher.start()
+        watcher.spin_until(lambda: watcher.plant("sim_time_s") >= 0.2 * sim_s, 3600)
+        cpu0 = {n: cpu_seconds(p.pid) for n, p in launcher.processes.items()}
+        steps0 = watcher.plant("steps")
         watcher.spin_until(lambda: watcher.plant("sim_time_s") >= sim_s, 3600)
+        cpu1 = {n: cpu_seconds(p.pid) for n, p in launcher.processes.items()}
+        steps1 = watcher.plant("steps")
         last = dict(watcher.status.get("plant", {}))
     finally:
         watcher.close()
         codes = launcher.stop()
     sim, wall = float(last["sim_time_s"]), float(last["wall_time_s"])
+    per_step = {n: 1e6 * (cpu1[n] - cpu0[n]) / max(steps1 - steps0, 1) for n in cpu0}
     return {"rate_hz": rate_hz, "sim_time_s": sim, "wall_time_s": wall, "speed_x_real_time": sim / wall,
-            "steps_per_s": float(last["steps"]) / wall, "exit_codes": codes}
+            "steps_per_s": float(last["steps"]) / wall, "cpu_us_per_step": per_step,
+            "exit_codes": codes}
 
 
 def main() -> int:
@@ -171,7 +182,7 @@ def main() -> int:
     parser.add_argument("--rate-hz", type=float, default=1000.0)
     parser.add_argument("--airspeed-fraction", type=float, default=0.9, help="x the flutter speed")
     parser.add_argument("--priority", type=int, default=0,
-                        help="plant real_time_priority (SCHED_FIFO of its stepping thread; 0 = normal)")
+                        help="real_time_priority of every node (SCHED_FIFO; 0 = normal scheduling)")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     args = parser.parse_args()
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
@@ -196,13 +207,17 @@ def main() -> int:
     else:
         print(f"model {model.plate_name}, airspeed {airspeed:.1f} m/s, load average {os.getloadavg()}")
         print(f"real time {rt['rate_hz']:g} Hz over {rt['duration_s']:.1f} s simulated:")
-        for key in ("achieved_rate_hz", "rate_error_percent", "drift_ms", "max_lag_ms", "jitter_p50_us",
-                    "jitter_p99_us", "jitter_max_us", "overruns", "longest_gap_ms", "latency_p50_ms", "latency_p99_ms"):
+        keys = ("achieved_rate_hz", "rate_error_percent", "drift_ms", "max_lag_ms", "jitter_p50_us",
+                "jitter_p99_us", "jitter_max_us", "overruns", "longest_gap_ms", "latency_p50_ms",
+                "latency_p99_ms", "latency_max_ms", "late_commands", "steps")
+        for key in keys:
             print(f"  {key:22s} {rt[key]:.4g}")
         for node, cpu in rt["cpu_percent"].items():
             print(f"  cpu {node:18s} {cpu:.1f} %")
         print(f"lockstep: {ls['sim_time_s']:.2f} s simulated in {ls['wall_time_s']:.2f} s wall = "
               f"{ls['speed_x_real_time']:.2f} x real time ({ls['steps_per_s']:.0f} steps/s)")
+        print("  CPU per step: " + ", ".join(f"{n} {us:.0f} us" for n, us in ls["cpu_us_per_step"].items())
+              + f" (total {sum(ls['cpu_us_per_step'].values()):.0f} us on {os.cpu_count()} cores)")
     return 0
 
 

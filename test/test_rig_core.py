@@ -15,9 +15,9 @@ from vscl_rig.model.observer import ObserverController
 from vscl_rig.model.plant import critical_mode_state, initial_state
 from vscl_rig.rig.core import params as P
 from vscl_rig.rig.core.controller_law import Watchdog
-from vscl_rig.rig.core.plant_sim import HeldCommand, PlantSimulator
+from vscl_rig.rig.core.plant_sim import HeldCommand, PlantSimulator, StampedInputs
 from vscl_rig.rig.core.sensor_model import SampleClock, SensorModel
-from vscl_rig.rig.core.timing import DeadlineClock, TimingStats
+from vscl_rig.rig.core.timing import DeadlineClock, LogHistogram, TimingStats
 from vscl_rig.rig.core.tunnel_logic import AirspeedProfile, TunnelLogic, load_profile
 
 REPO = Path(__file__).resolve().parents[1]
@@ -276,6 +276,77 @@ def test_controller_saturates_and_stabilises_above_flutter(model):
     for _ in range(3000):
         ol.step()
     assert ol.max_abs_tip_m > 10 * 0.001 or ol.diverged
+
+
+def test_command_after_is_update_one_sample_earlier(model):
+    """The rig's form of the law (answer sample k with the command for the next interval) gives the
+    same commands as the offline form, one sample earlier, with uniform sampling (exact: same
+    arithmetic), including saturation and an airspeed that changes every sample."""
+    rng = np.random.default_rng(3)
+    n = 400
+    y = 2.0 * rng.standard_normal((n, model.n_sensors))  # volts: large enough to saturate
+    a = 1.05 * model.flutter_speed_m_s + 0.5 * np.sin(np.arange(n) / 30.0)  # over [t_k, t_k+1)
+    a[0] = a[1]  # the rig: the first interval runs at the airspeed the first sample is answered at
+    dt = 1_000_000
+    offline = ObserverController(model.schedule, voltage_limit_v=300.0, airspeed_quantum_m_s=0.0)
+    rig = ObserverController(model.schedule, voltage_limit_v=300.0, airspeed_quantum_m_s=0.0)
+    u_offline = np.array([offline.update(k * dt, y[k], a[k]) for k in range(n)])
+    u_rig = np.array([rig.command_after(k * dt, y[k], a[k + 1], dt) for k in range(n - 1)])
+    assert offline.saturated_samples > 0
+    np.testing.assert_array_equal(u_offline[0], 0.0)  # before any sample: nothing to act on
+    np.testing.assert_allclose(u_rig, u_offline[1:], rtol=1e-12, atol=1e-9)
+
+
+def test_command_after_resets_after_a_gap_and_rejects_bad_input(model):
+    law = ObserverController(model.schedule, reset_gap_s=0.01)
+    for k in range(5):
+        law.command_after(k * 1_000_000, [1.0], 200.0, 1_000_000)
+    law.command_after(50_000_000, [1.0], 200.0, 1_000_000)  # 46 ms without samples
+    assert law.resets == 1
+    with pytest.raises(ModelError, match="period_ns=0"):
+        law.command_after(51_000_000, [1.0], 200.0, 0)
+    with pytest.raises(ModelError, match="2 voltages"):
+        law.command_after(51_000_000, [1.0, 2.0], 200.0, 1_000_000)
+
+
+def test_stamped_inputs_apply_the_newest_at_or_before():
+    """The plant's input contract: over [t_k, t_k+1) the newest input stamped <= t_(k-1)."""
+    buf = StampedInputs()
+    assert buf.at(0) is None and buf.newest_stamp_ns is None
+    buf.add(0, "a")
+    buf.add(2, "c")
+    buf.add(1, "late")  # older than the newest: ignored (one writer delivers in order)
+    buf.add(2, "c2")  # the same stamp again (a watchdog zero): replaces
+    assert buf.at(-1) is None
+    assert buf.at(0) == (0, "a") and buf.at(1) == (0, "a")
+    assert buf.at(5) == (2, "c2") and buf.newest_stamp_ns == 2
+
+
+def test_held_command_by_stamp():
+    cmd = HeldCommand(1, timeout_s=0.05)
+    cmd.update([1.0], now_s=1.0, stamp_ns=0)
+    cmd.update([2.0], now_s=1.001, stamp_ns=1_000_000)
+    v, stale = cmd.value(1.002, t_max_ns=0)
+    assert v[0] == 1.0 and not stale and cmd.applied_stamp_ns == 0
+    v, stale = cmd.value(1.002, t_max_ns=-1_000_000)  # the first step: nothing answered yet
+    assert v[0] == 0.0 and cmd.applied_stamp_ns is None
+    v, stale = cmd.value(None, t_max_ns=5_000_000)  # lockstep: no wall-time timeout
+    assert v[0] == 2.0 and not stale
+    v, stale = cmd.value(2.0, t_max_ns=5_000_000)  # real time, silent for a second: 0 V
+    assert stale and v[0] == 0.0
+
+
+def test_log_histogram_percentiles_within_bin_width():
+    rng = np.random.default_rng(0)
+    values = np.concatenate([rng.lognormal(np.log(40e3), 0.5, 20000), rng.uniform(1e6, 5e6, 300)])
+    hist = LogHistogram()
+    for v in values:
+        hist.add(float(v))
+    for q in (50, 90, 99, 99.9):
+        exact = np.percentile(values, q, method="inverted_cdf")  # the smallest value with CDF >= q
+        # the histogram returns the upper edge of the bin holding the percentile: 0 to +2 % (bin width)
+        assert exact <= hist.percentile_ns(q) * (1 + 1e-12) <= exact * LogHistogram.RATIO * (1 + 1e-12), q
+    assert math.isnan(LogHistogram().percentile_ns(50))
 
 
 def test_controller_disabled_commands_zero(model):

@@ -220,6 +220,8 @@ def _offline_lockstep(model, rate_hz, airspeeds, n_steps, disturbance_m, noise_r
 
     x[k+1] = Ad(V_k) x_k + Bd(V_k) [u_k; F_k];  y_k = Cs q_k;  observer and u_k = sat(-K(V_k) x_hat_k)
     with x_hat propagated over each step by the ZOH of (A - L C, [B, L]) at the previous sample's V.
+    x_hat_k uses the samples up to k-1 only: u_k is what the rig's controller sends in answer to the
+    sample at t_(k-1) (written independently of vscl_rig.model.observer).
     """
     from vscl_rig.model.plant import initial_state
 
@@ -281,7 +283,9 @@ def test_lockstep_equals_offline_simulation(rig_model, domain, tmp_path):
         by_step[(m.header.stamp.sec * 10**9 + m.header.stamp.nanosec) // dt_ns] = np.concatenate(
             [m.position, m.velocity])
     steps = sorted(k for k in by_step if k <= n_steps)
-    airspeeds = [v0 + rate * k * dt_ns * 1e-9 for k in range(n_steps)]  # the profile's closed form
+    # the airspeed over [t_k, t_k+1) is the tunnel's reply to the sample at t_(k-1) (the initial
+    # airspeed over the first step): the profile's closed form, one step late
+    airspeeds = [v0 + rate * max(k - 1, 0) * dt_ns * 1e-9 for k in range(n_steps)]
     offline = _offline_lockstep(model, SC["rate_hz"], airspeeds, n_steps, SC["default_disturbance_m"],
                                 SC["tip_noise_rms_n"], noise_seed, model.voltage_limit_v)
     n = model.n_modes

@@ -14,5 +14,9 @@
     airspeed_quantum_m_s: 0.01
     # process sample t only once the airspeed at t is known
     lockstep: false
+    # the sensor's sample rate, Hz: each command is predicted one sample interval ahead (`vscl-rig up` sets it from the plant and sensor rates)
+    sample_rate_hz: 1000.0
     # wall time between /diagnostics messages
     diagnostics_period_s: 0.2
+    # SCHED_FIFO priority of the node's thread (1-99; 0 = normal scheduling; needs CAP_SYS_NICE, else a warning)
+    real_time_priority: 0

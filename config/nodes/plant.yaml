@@ -14,7 +14,7 @@
     real_time_factor: 1.0
     # wait for the controller's command and the tunnel's airspeed each step
     lockstep: false
-    # real time: SCHED_FIFO priority of the stepping thread (1-99; 0 = normal scheduling; needs CAP_SYS_NICE, else a warning)
+    # SCHED_FIFO priority of the node's thread (1-99; 0 = normal scheduling; needs CAP_SYS_NICE, else a warning)
     real_time_priority: 0
     # lockstep: wall time to wait for a command/airspeed before treating it as stale
     lockstep_timeout_s: 1.0

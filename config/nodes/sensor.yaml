@@ -18,3 +18,5 @@
     lockstep: false
     # publish the first sample only once /sensor/voltage has this many subscribers (the controller; +1 per recorder that must not miss the start)
     start_min_subscribers: 1
+    # SCHED_FIFO priority of the node's thread (1-99; 0 = normal scheduling; needs CAP_SYS_NICE, else a warning)
+    real_time_priority: 0

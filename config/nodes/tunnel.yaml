@@ -24,3 +24,5 @@
     lockstep: false
     # wall time between /diagnostics messages
     diagnostics_period_s: 0.2
+    # SCHED_FIFO priority of the node's thread (1-99; 0 = normal scheduling; needs CAP_SYS_NICE, else a warning)
+    real_time_priority: 0

@@ -42,6 +42,18 @@ def _model_file(args) -> str:
     return str(target)
 
 
+def _priority(text: str) -> int:
+    import argparse
+
+    try:
+        value = int(text)
+    except ValueError:
+        value = -1
+    if not 0 <= value <= 99:
+        raise argparse.ArgumentTypeError(f"{text!r}: an integer 0-99")
+    return value
+
+
 def run(args) -> int:
     from vscl_rig.rig.launcher import LaunchOptions, RigLauncher, config_dir
 
@@ -54,7 +66,8 @@ def run(args) -> int:
         profile = str(config_dir() / "profiles" / "ramp_150_220.yaml")
     options = LaunchOptions(model_file=_model_file(args), profile_file=profile, open_loop=args.open_loop,
                             lockstep=args.lockstep, record_bag=args.record, overrides=overrides,
-                            timeout_s=args.timeout, log_dir=args.log_dir, quiet=args.quiet)
+                            timeout_s=args.timeout, log_dir=args.log_dir, quiet=args.quiet,
+                            real_time_priority=args.real_time_priority)
     code, result = RigLauncher(options).run()
     if args.json:
         print_json(result)
@@ -81,6 +94,8 @@ def add_parser(subparsers) -> None:
     p.add_argument("--param", action="append", metavar="NODE.NAME=VALUE",
                    help="override a node parameter (repeatable), e.g. plant.rate_hz=500")
     p.add_argument("--timeout", type=float, metavar="S", help="wall-clock limit of the run, s")
+    p.add_argument("--real-time-priority", type=_priority, default=0, metavar="N",
+                   help="run every node's thread under SCHED_FIFO priority N (1-99; needs CAP_SYS_NICE)")
     p.add_argument("--log-dir", metavar="DIR", help="directory for the nodes' logs (default: a temp dir)")
     p.add_argument("--json", action="store_true", help="print the result as one JSON object at the end")
     p.add_argument("--quiet", action="store_true", help="no progress on stderr")

@@ -7,6 +7,18 @@ with u (the applied, saturated command) and y held over each sample interval, di
 (ZOH) over the actual interval between sensor stamps. The schedule (A, B, K, L) is interpolated in
 airspeed (``ControllerSchedule.interpolate``) at the airspeed quantised to ``airspeed_quantum_m_s``.
 When disabled the command is 0 V and the observer keeps running with u = 0 (bumpless enabling).
+
+Two ways to drive it, the same law:
+
+- :meth:`ObserverController.update` (offline simulations): the command for the interval that starts
+  at the sample time t_k. It uses the data up to t_(k-1) only (the observer is in predictor form).
+- :meth:`ObserverController.command_after` (the rig): the command computed from the sample at t_k for
+  the next interval, which starts at t_(k+1) (one-sample computational delay, like a DAC written
+  at the next tick). The rig's plant applies a command stamped t_k from its first step after t_k,
+  so the controller node can answer each sample as soon as it arrives and the loop has a whole step
+  of slack. With uniform sampling the two give the same commands: ``command_after`` at t_k equals
+  ``update`` at t_(k+1) when the airspeed passed at t_k is the one passed to ``update`` at t_(k+1)
+  (test_observer).
 """
 
 from __future__ import annotations
@@ -46,6 +58,7 @@ class ObserverController:
         self.n_actuators = schedule.design_B.shape[-1]
         self.n_sensors = schedule.design_C.shape[0]
         self._cache: OrderedDict = OrderedDict()
+        self._gains: OrderedDict = OrderedDict()
         self._cache_size = cache_size
         self.saturated_samples = 0
         self.max_abs_unsaturated_v = 0.0
@@ -58,6 +71,11 @@ class ObserverController:
         self._u_prev = np.zeros(self.n_actuators)
         self._y_prev = np.zeros(self.n_sensors)
         self._v_prev = 0.0
+        # command_after: the command published at the last sample (applied from the next one on),
+        # its airspeed, and the prediction made with it (reused when the next interval is nominal)
+        self._u_next = np.zeros(self.n_actuators)
+        self._v_next: float | None = None
+        self._predicted: tuple[int, np.ndarray] | None = None
 
     def _quantised(self, airspeed_m_s: float) -> float:
         q = self.airspeed_quantum_m_s
@@ -77,23 +95,12 @@ class ObserverController:
             self._cache.popitem(last=False)
         return pair
 
-    def gain(self, airspeed_m_s: float) -> np.ndarray:
-        return self.schedule.interpolate(self._quantised(airspeed_m_s))[2]
+    def _propagate(self, x_hat: np.ndarray, airspeed_m_s: float, dt_ns: int, u: np.ndarray,
+                   y: np.ndarray) -> np.ndarray:
+        Ad, Bd = self._observer_step(airspeed_m_s, dt_ns)
+        return Ad @ x_hat + Bd @ np.concatenate([u, y])
 
-    def update(self, t_ns: int, y_v: np.ndarray, airspeed_m_s: float, enabled: bool = True) -> np.ndarray:
-        """Process the sensor sample at ``t_ns``; return the saturated command (n_act,) in V."""
-        y = np.asarray(y_v, float).reshape(-1)
-        if y.size != self.n_sensors:
-            raise ModelError(f"sensor sample has {y.size} voltages, the schedule expects {self.n_sensors}")
-        if self._t_prev_ns is not None:
-            dt_ns = t_ns - self._t_prev_ns
-            if dt_ns > self.reset_gap_ns:
-                self.resets += 1
-                self.reset()
-            elif dt_ns > 0:
-                Ad, Bd = self._observer_step(self._v_prev, dt_ns)
-                self.x_hat = Ad @ self.x_hat + Bd @ np.concatenate([self._u_prev, self._y_prev])
-        u_raw = -self.gain(airspeed_m_s) @ self.x_hat  # SPEC 6: u = -K x_hat (r = 0)
+    def _saturate(self, u_raw: np.ndarray, enabled: bool) -> np.ndarray:
         self.max_abs_unsaturated_v = max(self.max_abs_unsaturated_v, float(np.max(np.abs(u_raw))))
         u = np.clip(u_raw, -self.voltage_limit_v, self.voltage_limit_v)
         if np.any(u != u_raw):
@@ -104,5 +111,71 @@ class ObserverController:
             self.resets += 1
             self.reset()
             u = np.zeros(self.n_actuators)
+        return u
+
+    def gain(self, airspeed_m_s: float) -> np.ndarray:
+        """K at the quantised airspeed (cached like the discretisations)."""
+        key = self._quantised(airspeed_m_s)
+        K = self._gains.get(key)
+        if K is None:
+            K = self._gains[key] = self.schedule.interpolate(key)[2]
+            if len(self._gains) > self._cache_size:
+                self._gains.popitem(last=False)
+        else:
+            self._gains.move_to_end(key)
+        return K
+
+    def update(self, t_ns: int, y_v: np.ndarray, airspeed_m_s: float, enabled: bool = True) -> np.ndarray:
+        """Process the sensor sample at ``t_ns``; return the saturated command (n_act,) in V for the
+        interval starting at ``t_ns`` (``airspeed_m_s`` is the airspeed over that interval)."""
+        y = self._checked(y_v)
+        if self._t_prev_ns is not None:
+            dt_ns = t_ns - self._t_prev_ns
+            if dt_ns > self.reset_gap_ns:
+                self.resets += 1
+                self.reset()
+            elif dt_ns > 0:
+                self.x_hat = self._propagate(self.x_hat, self._v_prev, dt_ns, self._u_prev, self._y_prev)
+        u = self._saturate(-self.gain(airspeed_m_s) @ self.x_hat, enabled)  # SPEC 6: u = -K x_hat (r = 0)
         self._t_prev_ns, self._u_prev, self._y_prev, self._v_prev = t_ns, u, y, airspeed_m_s
         return u
+
+    def command_after(self, t_ns: int, y_v: np.ndarray, airspeed_m_s: float, period_ns: int,
+                      enabled: bool = True) -> np.ndarray:
+        """Process the sample at ``t_ns``; return the command for the next interval.
+
+        The command is applied from ``t_ns + period_ns`` on, at the airspeed ``airspeed_m_s``; over
+        ``[t_ns, t_ns + period_ns)`` the plant applies the command returned for the previous sample
+        (zero before the first). The estimate is propagated exactly over the actual interval between
+        samples (a late or skipped sample is handled) and predicted over ``period_ns``.
+        """
+        y = self._checked(y_v)
+        period_ns = int(period_ns)
+        if period_ns <= 0:
+            raise ModelError(f"period_ns={period_ns}: must be > 0")
+        if self._t_prev_ns is not None:
+            dt_ns = t_ns - self._t_prev_ns
+            if dt_ns > self.reset_gap_ns:
+                self.resets += 1
+                self.reset()
+            elif dt_ns > 0:
+                if self._predicted is not None and self._predicted[0] == dt_ns:
+                    self.x_hat = self._predicted[1]  # the prediction of the last sample, same inputs
+                else:
+                    self.x_hat = self._propagate(self.x_hat, self._v_prev, dt_ns, self._u_prev, self._y_prev)
+                self._u_prev, self._v_prev = self._u_next, self._v_next  # what the plant applies from t on
+        if self._t_prev_ns is None:  # first sample: 0 V, at the airspeed of now, until our first command
+            self._u_prev, self._v_prev = np.zeros(self.n_actuators), airspeed_m_s
+        x_next = self._propagate(self.x_hat, self._v_prev, period_ns, self._u_prev, y)
+        resets = self.resets
+        u = self._saturate(-self.gain(airspeed_m_s) @ x_next, enabled)
+        self._predicted = None if self.resets != resets else (period_ns, x_next)
+        self._t_prev_ns, self._y_prev = t_ns, y
+        self._u_next, self._v_next = u, airspeed_m_s
+        return u
+
+    def _checked(self, y_v: np.ndarray) -> np.ndarray:
+        y = np.asarray(y_v, float).reshape(-1)
+        if y.size != self.n_sensors:
+            raise ModelError(f"sensor sample has {y.size} voltages, the schedule expects {self.n_sensors}")
+        return y

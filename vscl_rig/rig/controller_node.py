@@ -1,11 +1,13 @@
 """Controller node (``vscl-rig-controller``): observer + gain-scheduled pole placement.
 
-Thin shell over :class:`vscl_rig.rig.core.controller_law.ObserverController`. For each
-/sensor/voltage sample it publishes /controller/actuator_voltage with the sample's stamp, saturated
-at ``voltage_limit_v`` (0 V when ``enabled`` is false; switchable at run time). In lockstep the
-sample at t is processed once the airspeed at t is known, so the schedule is evaluated
-deterministically. Watchdog: no sensor data for ``watchdog_timeout_s`` (wall) -> 0 V is commanded
-(real time; in lockstep the plant's own timeout acts) and reported on /diagnostics.
+Thin shell over :class:`vscl_rig.model.observer.ObserverController`. For each /sensor/voltage sample
+it publishes at once /controller/actuator_voltage with the sample's stamp: the command for the next
+sample interval (the plant applies a command stamped t from its first step after t), saturated at
+``voltage_limit_v`` (0 V when ``enabled`` is false; switchable at run time). The observer predicts
+one interval of ``1 / sample_rate_hz`` ahead. In lockstep the sample at t is processed once the
+airspeed stamped t is known, so the schedule is evaluated deterministically. Watchdog: no sensor
+data for ``watchdog_timeout_s`` (wall) -> 0 V is commanded (real time; in lockstep the plant's own
+timeout acts) and reported on /diagnostics.
 """
 
 from __future__ import annotations
@@ -24,6 +26,8 @@ from vscl_rig.rig.core.controller_law import Watchdog
 from vscl_rig.rig.core.params import CONTROLLER_PARAMS
 from vscl_rig.rig.node_common import OK, WARN, RigNode, run_node, set_stamp, stamp_to_ns
 
+_STALL_S = 0.03  # a loop iteration this long (the poll waits 10 ms at most) means the process stalled
+
 
 class ControllerNode(RigNode):
     def __init__(self):
@@ -36,11 +40,14 @@ class ControllerNode(RigNode):
         self.law = ObserverController(self.model.schedule, p["voltage_limit_v"], p["airspeed_quantum_m_s"],
                                       reset_gap_s=max(p["watchdog_timeout_s"], 0.01))
         self.watchdog = Watchdog(p["watchdog_timeout_s"])
+        self.period_ns = int(round(1e9 / p["sample_rate_hz"]))
         self.pub = topics.create_publisher(self, "/controller/actuator_voltage")
         self.diagnostics_pub = topics.create_publisher(self, "/diagnostics")
         hot = [topics.create_subscription(self, "/sensor/voltage", self._on_sensor),
                topics.create_subscription(self, "/tunnel/airspeed", self._on_airspeed)]
-        self.use_fast_subscriptions(hot, latest_only=() if p["lockstep"] else tuple(hot))
+        # every sample in order, also in real time: after a stall the observer runs through the
+        # backlog exactly (a few ms) instead of jumping over a gap with a held measurement
+        self.use_fast_subscriptions(hot)
         self._msg = topics.message_class("/controller/actuator_voltage")()
         self._msg.name = [f"afc_actuator{j + 1}" for j in range(self.model.n_actuators)]
         self.airspeeds: deque[tuple[int, float]] = deque(maxlen=4096)
@@ -100,7 +107,7 @@ class ControllerNode(RigNode):
             if airspeed is None:
                 u = np.zeros(self.law.n_actuators)
             else:
-                u = self.law.update(t_ns, y, airspeed, self.params["enabled"])
+                u = self.law.command_after(t_ns, y, airspeed, self.period_ns, self.params["enabled"])
             self._publish(t_ns, u)
             self.last_stamp_ns = t_ns
             self.samples += 1
@@ -113,10 +120,13 @@ class ControllerNode(RigNode):
         self.max_abs_command_v = max(self.max_abs_command_v, float(np.max(np.abs(u), initial=0.0)))
 
     def run(self) -> None:
-        next_diag = time.perf_counter()
+        next_diag = last = time.perf_counter()
         while rclpy.ok():
             self.spin_some(0.01)
             now = time.perf_counter()
+            if now - last > _STALL_S:  # this process was stalled: not the sensor's silence
+                self.watchdog.excuse(now - last)
+            last = now
             expired = self.watchdog.check(now)
             if expired and not self.watchdog_active:
                 self.get_logger().warning(f"watchdog: no sensor data for {self.watchdog.timeout_s:g} s: "

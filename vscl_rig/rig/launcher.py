@@ -29,8 +29,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import yaml
+
 from vscl_rig.errors import InputError
 from vscl_rig.model.modelfile import load_plant_model
+from vscl_rig.rig.core.params import NODE_PARAMS
 
 NODES = ("plant", "sensor", "controller", "tunnel")
 EXIT_OK, EXIT_NODE_DIED, EXIT_TIMEOUT, EXIT_INTERRUPTED = 0, 3, 4, 130
@@ -109,6 +112,8 @@ class LaunchOptions:
         ``{node: {param: value}}`` given to the nodes as ``-p node:param:=value``.
     timeout_s : float or None
         Wall-clock limit of the run.
+    real_time_priority : int
+        SCHED_FIFO priority of every node's thread (0: normal scheduling).
     log_dir : str or None
         Where the nodes' stdout/stderr go (a temporary directory if None).
     """
@@ -122,6 +127,7 @@ class LaunchOptions:
     timeout_s: float | None = None
     log_dir: str | None = None
     quiet: bool = False
+    real_time_priority: int = 0
 
 
 class _Monitor:
@@ -208,12 +214,15 @@ class RigLauncher:
             params["model_file"] = self.model_file
         if name in NODES and o.lockstep:
             params["lockstep"] = True
+        if name in NODES and o.real_time_priority:
+            params["real_time_priority"] = int(o.real_time_priority)
         if name in ("plant", "sensor") and self.recorder:
             params["start_min_subscribers"] = 2  # one rig subscriber (sensor/tunnel, controller) + the recorder
         if name == "sensor" and o.lockstep:
             params["sample_rate_hz"] = 0.0
         if name == "controller":
             params["enabled"] = not o.open_loop
+            params["sample_rate_hz"] = self.sample_rate_hz()
         if name == "tunnel":
             if o.profile_file:
                 params["profile_file"] = str(Path(o.profile_file).resolve())
@@ -223,6 +232,23 @@ class RigLauncher:
             params["output"] = str(Path(o.record_bag).resolve())
         params.update(o.overrides.get(name, {}))
         return params
+
+    def sample_rate_hz(self) -> float:
+        """The sensor's sample rate: its ``sample_rate_hz``, or the plant's step rate when that is 0."""
+        def value(node: str, key: str) -> float:
+            over = self.options.overrides.get(node, {})
+            if key in over:
+                return float(over[key])
+            params_file = self.config / "nodes" / f"{node}.yaml"
+            if params_file.is_file():
+                data = yaml.safe_load(params_file.read_text()) or {}
+                for entry in data.values():
+                    if isinstance(entry, dict) and key in entry.get("ros__parameters", {}):
+                        return float(entry["ros__parameters"][key])
+            return float(next(s.default for s in NODE_PARAMS[node] if s.name == key))
+
+        sensor = 0.0 if self.options.lockstep else value("sensor", "sample_rate_hz")
+        return sensor if sensor > 0 else value("plant", "rate_hz")
 
     def command(self, name: str) -> list[str]:
         exe = self.recorder if name == "recorder" else node_command(name)

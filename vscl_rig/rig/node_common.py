@@ -8,6 +8,8 @@ core, and publish. Every node runs a ``spin_once`` loop on a ``SingleThreadedExe
 
 from __future__ import annotations
 
+import ctypes
+import os
 import sys
 import time
 from collections.abc import Callable
@@ -42,7 +44,10 @@ class FastSubscriptions:
     call (six parameter services, timers, guard conditions ...), which costs a few hundred
     microseconds of Python per message: more than the DDS hop itself. The 1 kHz streams are taken
     here instead; everything else still goes through the executor (see :meth:`RigNode.spin_some`).
-    Falls back to the executor if this rclpy lacks the (internal) wait-set API.
+    The hot subscriptions are taken out of the node's list of subscriptions, so that the executor
+    does not also wait on them and take their messages through its slow path (measured: a fifth of
+    the sensor node's time); :meth:`close` destroys them. Falls back to the executor if this rclpy
+    lacks the (internal) wait-set API.
     """
 
     def __init__(self, node: Node, subscriptions: list, latest_only: tuple = ()):
@@ -53,6 +58,22 @@ class FastSubscriptions:
         self.latest_only = {id(s) for s in latest_only}
         self.wait_set = _rclpy.WaitSet(len(self.subscriptions), 1, 0, 0, 0, 0, node.context.handle)
         self.sigint_guard = SignalHandlerGuardCondition(context=node.context)
+        self.detached = []
+        node_subscriptions = getattr(node, "_subscriptions", None)
+        if isinstance(node_subscriptions, list):
+            for sub in self.subscriptions:
+                if sub in node_subscriptions:
+                    node_subscriptions.remove(sub)
+                    self.detached.append(sub)
+
+    def close(self) -> None:
+        """Destroy the subscriptions taken from the node (the node no longer knows them)."""
+        for sub in self.detached:
+            try:
+                sub.destroy()
+            except Exception:  # noqa: BLE001 - shutting down anyway
+                pass
+        self.detached = []
 
     def poll(self, timeout_s: float) -> int:
         """Wait up to ``timeout_s`` for messages; run the callbacks of all that are there."""
@@ -110,6 +131,37 @@ class RigNode(Node):
         self._wall_start = time.perf_counter()
         self._fast: FastSubscriptions | None = None
         self._next_slow_spin = 0.0
+        self._set_scheduling(self.params.get("real_time_priority", 0))
+
+    def _set_scheduling(self, priority: int) -> None:
+        """Timer slack 1 ns (sleeps wake on time) and, if asked, SCHED_FIFO for every thread (Linux).
+
+        Every thread of the process, not only this one: the middleware's delivery threads (Fast DDS
+        shared-memory listeners, event thread) carry each message to the waiting node; left at normal
+        priority they were starved by the real-time threads (measured: loop latency p99 25 ms instead
+        of 2.7 ms). Called once the node exists and again by :func:`run_node` before the loop.
+        """
+        try:
+            ctypes.CDLL(None, use_errno=True).prctl(29, ctypes.c_ulong(1), 0, 0, 0)  # PR_SET_TIMERSLACK
+        except (OSError, AttributeError):
+            pass
+        if priority <= 0:
+            return
+        try:
+            tids = [int(t) for t in os.listdir("/proc/self/task")]
+        except OSError:
+            tids = [0]
+        for tid in tids:
+            try:
+                os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(priority))
+            except ProcessLookupError:
+                continue
+            except (OSError, AttributeError) as exc:
+                if not getattr(self, "_priority_warned", False):
+                    self._priority_warned = True
+                    self.get_logger().warning(f"real_time_priority={priority}: not permitted here ({exc}); "
+                                              "running with normal scheduling")
+                return
 
     def use_fast_subscriptions(self, subscriptions: list, latest_only: tuple = ()) -> None:
         """Take these (high-rate) subscriptions with :class:`FastSubscriptions` in :meth:`spin_some`.
@@ -129,10 +181,23 @@ class RigNode(Node):
             self.executor_.spin_once(timeout_sec=timeout_s)
             return
         self._fast.poll(timeout_s)
+        self.spin_slow(slow_period_s)
+
+    def poll_hot(self, timeout_s: float) -> None:
+        """Wait up to ``timeout_s`` for the hot subscriptions only and handle what came."""
+        if self._fast is None:
+            self.executor_.spin_once(timeout_sec=timeout_s)
+        else:
+            self._fast.poll(timeout_s)
+
+    def spin_slow(self, slow_period_s: float = 0.05) -> None:
+        """Every ``slow_period_s``: parameters, services, set-points, /diagnostics (a few per period)."""
+        if self._fast is None:
+            return
         now = time.perf_counter()
         if now >= self._next_slow_spin:
             self._next_slow_spin = now + slow_period_s
-            for _ in range(3):  # parameters, services, set-points, /diagnostics: a few per period
+            for _ in range(3):
                 self.executor_.spin_once(timeout_sec=0)
 
     def _on_set_parameters(self, parameters) -> SetParametersResult:
@@ -174,6 +239,8 @@ class RigNode(Node):
 
     def close(self) -> None:
         """Stop threads and release the node (override to stop threads first)."""
+        if self._fast is not None:
+            self._fast.close()
         try:
             self.executor_.remove_node(self)
             self.executor_.shutdown(timeout_sec=0.5)
@@ -202,6 +269,7 @@ def run_node(node_factory: Callable[[], RigNode], prog: str, args: list[str] | N
     node = None
     try:
         node = node_factory()
+        node._set_scheduling(node.params.get("real_time_priority", 0))  # threads started since
         node.run()
         return 0
     except (KeyboardInterrupt, ExternalShutdownException):

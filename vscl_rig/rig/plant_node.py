@@ -1,17 +1,25 @@
 """Plant node (``vscl-rig-plant``, ``ros2 run vscl_rig plant``): integrates the aeroelastic model.
 
-Thin shell over :class:`vscl_rig.rig.core.plant_sim.PlantSimulator`. Two modes:
+Thin shell over :class:`vscl_rig.rig.core.plant_sim.PlantSimulator`. Input contract: a command or an
+airspeed stamped t (the time of the sample it answers) is applied from the plant's first step after
+t; over [t_k, t_k+1) the plant applies the newest command and airspeed stamped <= t_(k-1) (zero volts
+before the first command, the initial airspeed before the first reply). This is a digital loop with
+one sample of computational delay (a DAC written at the next tick); the model file's controller is
+designed for it (predictor-form observer), and it gives every command a whole step of slack.
 
-- **real time** (default): a dedicated thread sleeps to absolute ``perf_counter_ns`` deadlines
-  (not an rclpy wall timer: those drift). After a stall the missed steps are counted as overruns
-  and integrated exactly with the held command, so simulation time stays locked to wall time. The
-  command that has arrived by the end of a step is applied over that step (the same as lockstep
-  when the loop latency is below one step); a command older than ``command_timeout_s`` is stale
-  and the actuator voltage is zero.
-- **lockstep** (``lockstep: true``): after publishing the state at t_k the plant waits for the
-  controller's command and the tunnel's airspeed stamped t_k, then steps. The result does not
-  depend on scheduling. If one does not come within ``lockstep_timeout_s`` the plant stops waiting
-  for it (command zero) until it comes back.
+- **real time** (default): one thread sleeps to absolute ``perf_counter_ns`` deadlines (not an rclpy
+  wall timer: those drift) and takes the incoming messages while it waits, so no other thread
+  competes for the interpreter. At the deadline of step k+1 it integrates [t_k, t_k+1) and publishes
+  the state at t_k+1: the command answering the sample at t_(k-1) must have arrived within two steps
+  of that sample's publication, else the newest earlier one is applied and counted as late. After a
+  stall the missed steps are counted as overruns and integrated exactly with the inputs in effect,
+  so simulation time stays locked to wall time. A controller silent for ``command_timeout_s`` means
+  zero volts.
+- **lockstep** (``lockstep: true``): before integrating [t_k, t_k+1) the plant waits until it has a
+  command and an airspeed stamped >= t_(k-1) (>= 0 for the first step). The result does not depend
+  on scheduling, and the controller's answer to one sample travels while the plant publishes the
+  next: two steps per loop round trip. If one does not come within ``lockstep_timeout_s`` the plant
+  stops waiting for it (command zero) until it comes back.
 
 Publishes /clock, /plant/state, /plant/tip_displacement every step, /diagnostics, and the latched
 /rig/config (JSON with the model file path and sha256).
@@ -19,11 +27,7 @@ Publishes /clock, /plant/state, /plant/tip_displacement every step, /diagnostics
 
 from __future__ import annotations
 
-import ctypes
 import json
-import os
-import sys
-import threading
 import time
 from pathlib import Path
 
@@ -35,19 +39,12 @@ from vscl_rig.model.plant import initial_state
 from vscl_rig.rig import topics
 from vscl_rig.rig.core.frozen_k import FrozenKPlant
 from vscl_rig.rig.core.params import PLANT_PARAMS
-from vscl_rig.rig.core.plant_sim import HeldCommand, PlantSimulator
+from vscl_rig.rig.core.plant_sim import HeldCommand, PlantSimulator, StampedInputs
 from vscl_rig.rig.core.timing import DeadlineClock, TimingStats
 from vscl_rig.rig.node_common import ERROR, OK, WARN, RigNode, run_node, set_stamp, stamp_to_ns
 
 _LATENCY_RING = 4096
-
-
-def _set_timer_slack_ns(slack_ns: int) -> None:
-    """Reduce this thread's timer slack (default 50 us) so that sleeps wake on time (Linux)."""
-    try:
-        ctypes.CDLL(None, use_errno=True).prctl(29, ctypes.c_ulong(slack_ns), 0, 0, 0)  # PR_SET_TIMERSLACK
-    except (OSError, AttributeError):
-        pass
+_WAKE_GUARD_NS = 150_000  # stop waiting for messages this long before a deadline; sleep the rest
 
 
 class PlantNode(RigNode):
@@ -65,19 +62,15 @@ class PlantNode(RigNode):
                                   p["divergence_limit_m"], p["tip_force_noise_rms_n"], p["noise_seed"])
         self.sim.set_initial_state(initial_state(self.model, p["initial_disturbance_shape"],
                                                  p["initial_disturbance_m"]))
-        self.lock = threading.Lock()
         self.command = HeldCommand(self.model.n_actuators, p["command_timeout_s"])
         self.command_stale = True
         self.stats = TimingStats()
         self._pub_wall_ns = np.zeros(_LATENCY_RING, dtype=np.int64)
         self._pub_step = np.full(_LATENCY_RING, -1, dtype=np.int64)
-        self.airspeed_stamp_ns: int | None = None
-        self.requested_airspeed_m_s: float | None = None
-        self.first_airspeed = threading.Event()
-        self.stop_event = threading.Event()
-        self.thread: threading.Thread | None = None
-        self.thread_error: BaseException | None = None
+        self.airspeeds = StampedInputs()
+        self.first_airspeed = False
         self.waiting_for = ""
+        self.command_absent = self.airspeed_absent = False
 
         self.clock_pub = topics.create_publisher(self, "/clock")
         self.state_pub = topics.create_publisher(self, "/plant/state")
@@ -86,7 +79,7 @@ class PlantNode(RigNode):
         self.config_pub = topics.create_publisher(self, "/rig/config")
         hot = [topics.create_subscription(self, "/controller/actuator_voltage", self._on_command),
                topics.create_subscription(self, "/tunnel/airspeed", self._on_airspeed)]
-        self.use_fast_subscriptions(hot, latest_only=tuple(hot))  # the newest command/airspeed is held
+        self.use_fast_subscriptions(hot)  # every one: the inputs are looked up by stamp
         topics.create_subscription(self, "/plant/tip_force", self._on_tip_force)
         topics.create_subscription(self, "/plant/tip_impulse", self._on_tip_impulse)
 
@@ -114,8 +107,7 @@ class PlantNode(RigNode):
                                       throttle_duration_sec=1.0)
             return
         stamp_ns = stamp_to_ns(msg.header.stamp)
-        with self.lock:
-            self.command.update(volts, now_ns * 1e-9, stamp_ns)
+        self.command.update(volts, now_ns * 1e-9, stamp_ns)
         if self.sim.dt_ns:
             step = stamp_ns // self.sim.dt_ns
             slot = step % _LATENCY_RING
@@ -124,27 +116,22 @@ class PlantNode(RigNode):
                 self._pub_step[slot] = -1  # count each step once
 
     def _on_airspeed(self, msg) -> None:
-        with self.lock:
-            self.requested_airspeed_m_s = float(msg.vector.x)
-            self.airspeed_stamp_ns = stamp_to_ns(msg.header.stamp)
-        self.first_airspeed.set()
+        self.airspeeds.add(stamp_to_ns(msg.header.stamp), float(msg.vector.x))
+        self.first_airspeed = True
 
     def _on_tip_force(self, msg) -> None:
         force = float(msg.wrench.force.z)
         if np.isfinite(force):
-            with self.lock:
-                self.sim.tip_force_n = force
+            self.sim.tip_force_n = force
 
     def _on_tip_impulse(self, msg) -> None:
-        with self.lock:
-            self.sim.apply_impulse(float(msg.vector.z))
+        self.sim.apply_impulse(float(msg.vector.z))
 
     def on_parameter_change(self, name, value) -> None:
-        with self.lock:
-            if name == "tip_force_noise_rms_n":
-                self.sim.tip_force_noise_rms_n = value
-            elif name == "command_timeout_s":
-                self.command.timeout_s = value
+        if name == "tip_force_noise_rms_n":
+            self.sim.tip_force_noise_rms_n = value
+        elif name == "command_timeout_s":
+            self.command.timeout_s = value
 
     # ------------------------------------------------------------------ publishing
     def _publish_config(self) -> None:
@@ -182,9 +169,21 @@ class PlantNode(RigNode):
             self._clock_msg.clock = sm.header.stamp
             self.clock_pub.publish(self._clock_msg)
 
-    def _apply_airspeed(self) -> None:
-        if self.requested_airspeed_m_s is not None:
-            report = self.sim.set_airspeed(self.requested_airspeed_m_s)
+    def _apply_inputs(self, now_ns: int | None) -> None:
+        """Set the command and the airspeed in effect for the next step (stamped <= t_(k-1))."""
+        t_max = self.sim.time_ns - self.sim.dt_ns
+        volts, self.command_stale = self.command.value(None if now_ns is None else now_ns * 1e-9, t_max)
+        if self.command_absent:
+            volts, self.command_stale = self.command._zero, True
+        applied = self.command.applied_stamp_ns
+        if t_max >= 0 and not self.command_stale and (applied is None or applied < t_max):
+            self.stats.late_commands += 1  # the answer to the sample at t_(k-1) is not in yet
+        self.sim.set_actuator_voltages(volts)
+        hit = self.airspeeds.at(t_max)
+        if hit is None:
+            hit = self.airspeeds.newest_item  # before the first reply: the initial airspeed
+        if hit is not None:
+            report = self.sim.set_airspeed(hit[1])
             if report.clamped:
                 lo, hi = self.model.airspeed_range_m_s
                 self.get_logger().warning(
@@ -192,24 +191,23 @@ class PlantNode(RigNode):
                     f"m/s: clamped to {report.applied_m_s:g} m/s", throttle_duration_sec=2.0)
 
     def publish_diagnostics(self, wall_elapsed_s: float) -> None:
-        with self.lock:
-            sim = self.sim
-            report = sim.last_airspeed_report
-            values = {
-                "mode": "lockstep" if self.params["lockstep"] else "real_time",
-                "sim_time_s": sim.time_ns * 1e-9, "steps": sim.step_index,
-                "wall_time_s": wall_elapsed_s,
-                "achieved_rate_hz": sim.step_index / wall_elapsed_s if wall_elapsed_s > 0 else 0.0,
-                "airspeed_requested_m_s": report.requested_m_s, "airspeed_m_s": report.applied_m_s,
-                "airspeed_clamped": report.clamped, "airspeed_clamped_count": sim.clamp_count,
-                "tip_displacement_m": sim.tip_displacement_m, "max_abs_tip_m": sim.max_abs_tip_m,
-                "actuator_voltage_v": sim.actuator_v.tolist(), "command_stale": self.command_stale,
-                "stale_events": self.command.stale_events, "diverged": sim.diverged,
-                "divergence_reason": sim.divergence_reason, "discretisations": sim.discretisations,
-                "waiting_for": self.waiting_for,
-            }
-            values.update(self.stats.summary())
-            stamp_ns = sim.time_ns
+        sim = self.sim
+        report = sim.last_airspeed_report
+        values = {
+            "mode": "lockstep" if self.params["lockstep"] else "real_time",
+            "sim_time_s": sim.time_ns * 1e-9, "steps": sim.step_index,
+            "wall_time_s": wall_elapsed_s,
+            "achieved_rate_hz": sim.step_index / wall_elapsed_s if wall_elapsed_s > 0 else 0.0,
+            "airspeed_requested_m_s": report.requested_m_s, "airspeed_m_s": report.applied_m_s,
+            "airspeed_clamped": report.clamped, "airspeed_clamped_count": sim.clamp_count,
+            "tip_displacement_m": sim.tip_displacement_m, "max_abs_tip_m": sim.max_abs_tip_m,
+            "actuator_voltage_v": sim.actuator_v.tolist(), "command_stale": self.command_stale,
+            "stale_events": self.command.stale_events, "diverged": sim.diverged,
+            "divergence_reason": sim.divergence_reason, "discretisations": sim.discretisations,
+            "waiting_for": self.waiting_for,
+        }
+        values.update(self.stats.summary())
+        stamp_ns = sim.time_ns
         if sim.diverged:
             level, message = ERROR, f"diverged: {sim.divergence_reason}"
         elif report.clamped:
@@ -235,48 +233,28 @@ class PlantNode(RigNode):
             self.publish_diagnostics(now - state["t0"])
 
     def _run_real_time(self) -> None:
-        # the stepping thread needs the GIL on time: the default switch interval (5 ms) let the
-        # executor thread hold it through whole deadlines
-        sys.setswitchinterval(1e-4)
-        self.thread = threading.Thread(target=self._real_time_thread, name="plant-rt", daemon=True)
-        self.thread.start()
         diag = {"next": time.perf_counter(), "t0": time.perf_counter()}
-        while rclpy.ok() and self.thread.is_alive():
-            self.spin_some(0.02)
-            if self.sim.step_index == 0:
-                diag["t0"] = time.perf_counter()
-                self.waiting_for = "airspeed" if not self.first_airspeed.is_set() else (
-                    "subscribers" if not self._subscribers_ok() else "")
+        while not (self.first_airspeed and self._subscribers_ok()):
+            self.waiting_for = "airspeed" if not self.first_airspeed else "subscribers"
             self._diagnostics_due(diag)
-        if self.thread_error is not None:
-            raise self.thread_error
-
-    def _real_time_thread(self) -> None:
-        try:
-            self._real_time_loop()
-        except BaseException as exc:  # noqa: BLE001 - re-raised in the main thread
-            self.thread_error = exc
-
-    def _real_time_loop(self) -> None:
-        _set_timer_slack_ns(1)
-        priority = self.params["real_time_priority"]
-        if priority > 0:
-            try:
-                os.sched_setscheduler(threading.get_native_id(), os.SCHED_FIFO, os.sched_param(priority))
-            except (OSError, AttributeError) as exc:
-                self.get_logger().warning(f"real_time_priority={priority}: not permitted here ({exc}); "
-                                          "running with normal scheduling")
-        while not (self.first_airspeed.wait(0.05) and self._subscribers_ok()):
-            if self.stop_event.is_set():
+            self.spin_some(0.02)
+            if not rclpy.ok():
                 return
         self.waiting_for = ""
         period_ns = int(round(self.sim.dt_ns / self.params["real_time_factor"]))
         clock = DeadlineClock(period_ns, time.perf_counter_ns())
-        with self.lock:
-            self._apply_airspeed()
-            self._publish_step()
-        while not self.stop_event.is_set():
+        diag["t0"] = time.perf_counter()
+        self._apply_inputs(clock.start_ns)
+        self._publish_step()
+        while rclpy.ok():
             deadline = clock.next_deadline_ns()
+            # take the messages (commands, airspeed) as they come until just before the deadline,
+            # then sleep the rest precisely: this thread is the only one, nothing takes the GIL
+            while True:
+                remaining = deadline - time.perf_counter_ns()
+                if remaining <= _WAKE_GUARD_NS:
+                    break
+                self.poll_hot((remaining - _WAKE_GUARD_NS) * 1e-9)
             remaining = deadline - time.perf_counter_ns()
             if remaining > 0:
                 time.sleep(remaining * 1e-9)
@@ -285,40 +263,39 @@ class PlantNode(RigNode):
             if due == 0:
                 continue
             self.stats.record_wake(now, deadline, due)
-            with self.lock:
-                volts, self.command_stale = self.command.value(now * 1e-9)
-                self.sim.set_actuator_voltages(volts)
-                self._apply_airspeed()
-                for _ in range(due):  # missed steps are integrated exactly with the held inputs
-                    self.sim.step()
-                    self._publish_step()
+            if due > 1:  # this process was stalled: not the controller's silence
+                self.command.excuse((due - 1) * period_ns * 1e-9)
+            for _ in range(due):  # missed steps are integrated exactly with the inputs in effect
+                self._apply_inputs(now)
+                self.sim.step()
+                self._publish_step()
             clock.advance(due)
+            # housekeeping right after a step, when the next deadline is a whole period away
+            self.spin_slow()
+            self._diagnostics_due(diag)
 
     def _subscribers_ok(self) -> bool:
         # the state (sensor) and the tip displacement (tunnel) each have one rig subscriber, +1 per recorder
         need = self.params["start_min_subscribers"]
         return self.state_pub.get_subscription_count() >= need and self.tip_pub.get_subscription_count() >= need
 
-    def _have_command(self, t_ns: int) -> bool:
-        return self.command.stamp_ns is not None and self.command.stamp_ns >= t_ns
-
-    def _have_airspeed(self, t_ns: int) -> bool:
-        return self.airspeed_stamp_ns is not None and self.airspeed_stamp_ns >= t_ns
-
-    def _lockstep_wait(self, t_ns: int, timeout_s: float, first: bool, diag: dict) -> bool:
-        """Spin until the command and the airspeed for t_ns are in (or declared absent).
+    def _lockstep_wait(self, t_need_ns: int, timeout_s: float, first: bool, diag: dict) -> bool:
+        """Spin until a command and an airspeed stamped >= t_need_ns are in (or declared absent).
 
         Returns False if the node is shutting down.
         """
         start = time.perf_counter()
         next_republish = start + 0.1
         while True:
-            if self._have_command(t_ns):
+            command_stamp, airspeed_stamp = self.command.stamp_ns, self.airspeeds.newest_stamp_ns
+            have_command = command_stamp is not None and command_stamp >= t_need_ns
+            have_airspeed = airspeed_stamp is not None and airspeed_stamp >= t_need_ns
+            if have_command:
                 self.command_absent = False
-            if self._have_airspeed(t_ns):
+            if have_airspeed:
                 self.airspeed_absent = False
-            command_ok = self.command_absent or self._have_command(t_ns)
-            airspeed_ok = self.airspeed_absent or self._have_airspeed(t_ns)
+            command_ok = self.command_absent or have_command
+            airspeed_ok = self.airspeed_absent or have_airspeed
             subscribers_ok = not first or self._subscribers_ok()
             if first and subscribers_ok and not self._step0_resent:
                 self._step0_resent = True
@@ -331,12 +308,12 @@ class PlantNode(RigNode):
                     self.command_absent = True
                     self.command.stale_events += 1
                     self.get_logger().warning(
-                        f"lockstep: no actuator command for t={t_ns * 1e-9:.6f} s within {timeout_s:g} s: "
+                        f"lockstep: no actuator command stamped >= {t_need_ns * 1e-9:.6f} s within {timeout_s:g} s: "
                         "commanding 0 V until the controller is back")
                 if not airspeed_ok:
                     self.airspeed_absent = True
                     self.get_logger().warning(
-                        f"lockstep: no airspeed for t={t_ns * 1e-9:.6f} s within {timeout_s:g} s: "
+                        f"lockstep: no airspeed stamped >= {t_need_ns * 1e-9:.6f} s within {timeout_s:g} s: "
                         "holding the last airspeed until the tunnel is back")
                 continue
             if first and now > next_republish:  # until the graph has matched, re-send step 0
@@ -352,32 +329,26 @@ class PlantNode(RigNode):
     def _run_lockstep(self) -> None:
         p = self.params
         diag = {"next": time.perf_counter(), "t0": time.perf_counter()}
-        self.command_absent = self.airspeed_absent = False
         self._step0_resent = False
         first = True
         self._publish_step()
         while rclpy.ok():
-            t_ns = self.sim.time_ns
-            if not self._lockstep_wait(t_ns, p["startup_timeout_s"] if first else p["lockstep_timeout_s"],
+            # [t_k, t_k+1) needs the answers to the sample at t_(k-1); the first step waits for the
+            # answers to step 0 (the graph is connected), which also serve step 1
+            t_need = max(self.sim.time_ns - self.sim.dt_ns, 0)
+            if not self._lockstep_wait(t_need, p["startup_timeout_s"] if first else p["lockstep_timeout_s"],
                                        first, diag):
                 return
             if first:
                 diag["t0"] = time.perf_counter()
                 first = False
             self.waiting_for = ""
-            self.command_stale = self.command_absent or not self._have_command(t_ns)
-            volts = np.zeros(self.model.n_actuators) if self.command_stale else self.command.latest_v
-            self.sim.set_actuator_voltages(volts)
-            self._apply_airspeed()
+            self._apply_inputs(None)
             self.sim.step()
             self._publish_step()
+            self.spin_slow()
             self._diagnostics_due(diag)
 
-    def close(self) -> None:
-        self.stop_event.set()
-        if self.thread is not None:
-            self.thread.join(timeout=2.0)
-        super().close()
 
 
 def main(args: list[str] | None = None) -> int:

@@ -36,7 +36,7 @@ class SensorNode(RigNode):
         self.pub = topics.create_publisher(self, "/sensor/voltage")
         self.diagnostics_pub = topics.create_publisher(self, "/diagnostics")
         state_sub = topics.create_subscription(self, "/plant/state", self._on_state)
-        self.use_fast_subscriptions([state_sub], latest_only=() if p["lockstep"] else (state_sub,))
+        self.use_fast_subscriptions([state_sub])  # every state in order (the controller's observer needs each)
         self._msg = topics.message_class("/sensor/voltage")()
         self._msg.name = [f"afc_sensor{j + 1}" for j in range(self.sensor.n_sensors)]
         self.samples = 0

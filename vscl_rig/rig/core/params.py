@@ -157,6 +157,10 @@ def check_runtime_change(specs: Iterable[ParamSpec], name: str, value: Any, node
 # ---------------------------------------------------------------------------------------------------
 # The parameters of each node. Defaults = config/nodes/<node>.yaml.
 
+#: shared by every node: a rig on a real-time host runs its loop threads under SCHED_FIFO
+REAL_TIME_PRIORITY = ParamSpec("real_time_priority", 0, "SCHED_FIFO priority of the node's thread (1-99; "
+                               "0 = normal scheduling; needs CAP_SYS_NICE, else a warning)", at_most_int(99))
+
 PLANT_PARAMS = [
     ParamSpec("model_file", "", "plant model file (.npz from `vscl-rig build`); required"),
     ParamSpec("rate_hz", 1000.0, "integration step rate (simulation time), Hz", at_most(20000.0)),
@@ -167,8 +171,7 @@ PLANT_PARAMS = [
     ParamSpec("real_time_factor", 1.0, "simulated seconds per wall second in real-time mode",
               at_most(100.0)),
     ParamSpec("lockstep", False, "wait for the controller's command and the tunnel's airspeed each step"),
-    ParamSpec("real_time_priority", 0, "real time: SCHED_FIFO priority of the stepping thread (1-99; "
-              "0 = normal scheduling; needs CAP_SYS_NICE, else a warning)", at_most_int(99)),
+    REAL_TIME_PRIORITY,
     ParamSpec("lockstep_timeout_s", 1.0, "lockstep: wall time to wait for a command/airspeed "
               "before treating it as stale", positive),
     ParamSpec("startup_timeout_s", 60.0, "lockstep: wall time to wait for the first command", positive),
@@ -203,6 +206,7 @@ SENSOR_PARAMS = [
     ParamSpec("lockstep", False, "lockstep graph (sample every plant step)"),
     ParamSpec("start_min_subscribers", 1, "publish the first sample only once /sensor/voltage has this many "
               "subscribers (the controller; +1 per recorder that must not miss the start)", non_negative),
+    REAL_TIME_PRIORITY,
 ]
 
 CONTROLLER_PARAMS = [
@@ -215,7 +219,10 @@ CONTROLLER_PARAMS = [
     ParamSpec("airspeed_quantum_m_s", 0.01, "airspeed resolution of the cached observer "
               "discretisations (0 = exact)", non_negative),
     ParamSpec("lockstep", False, "process sample t only once the airspeed at t is known"),
+    ParamSpec("sample_rate_hz", 1000.0, "the sensor's sample rate, Hz: each command is predicted one "
+              "sample interval ahead (`vscl-rig up` sets it from the plant and sensor rates)", positive),
     ParamSpec("diagnostics_period_s", 0.2, "wall time between /diagnostics messages", positive),
+    REAL_TIME_PRIORITY,
 ]
 
 TUNNEL_PARAMS = [
@@ -237,6 +244,7 @@ TUNNEL_PARAMS = [
     ParamSpec("amplitude_window_s", 0.1, "window of the reported tip amplitude (max |w|), s", positive),
     ParamSpec("lockstep", False, "publish the airspeed for every plant step"),
     ParamSpec("diagnostics_period_s", 0.2, "wall time between /diagnostics messages", positive),
+    REAL_TIME_PRIORITY,
 ]
 
 NODE_PARAMS = {"plant": PLANT_PARAMS, "sensor": SENSOR_PARAMS, "controller": CONTROLLER_PARAMS,

@@ -15,7 +15,7 @@ stored: the state freezes at the last good value and ``diverged`` latches.
 from __future__ import annotations
 
 import math
-from collections import OrderedDict
+from collections import OrderedDict, deque
 from dataclasses import dataclass
 
 import numpy as np
@@ -194,8 +194,55 @@ class PlantSimulator:
         self.divergence_reason = reason
 
 
+class StampedInputs:
+    """Inputs stamped in simulation time, looked up by "the newest one stamped at or before t".
+
+    The rig's contract (docs/rig.md): a command or airspeed stamped t (the time of the sample it
+    answers) is applied by the plant from its first step after t, i.e. over [t_k, t_k+1) the plant
+    applies the newest input stamped <= t_(k-1): one step of computational delay, as a DAC written
+    at the next tick. Entries older than the one in effect are dropped.
+    """
+
+    def __init__(self, maxlen: int = 4096):
+        self._items: deque[tuple[int, object]] = deque(maxlen=maxlen)
+
+    def add(self, stamp_ns: int, value) -> None:
+        """Add (stamp, value); an equal stamp replaces, an older one than the newest is ignored."""
+        items = self._items
+        if items and stamp_ns <= items[-1][0]:
+            if stamp_ns == items[-1][0]:
+                items[-1] = (stamp_ns, value)
+            return
+        items.append((stamp_ns, value))
+
+    @property
+    def newest_stamp_ns(self) -> int | None:
+        return self._items[-1][0] if self._items else None
+
+    @property
+    def newest_item(self) -> tuple[int, object] | None:
+        return self._items[-1] if self._items else None
+
+    def at(self, t_ns: int) -> tuple[int, object] | None:
+        """(stamp, value) of the newest input stamped <= t_ns, or None."""
+        items = self._items
+        while len(items) > 1 and items[1][0] <= t_ns:
+            items.popleft()
+        if items and items[0][0] <= t_ns:
+            return items[0]
+        return None
+
+
 class HeldCommand:
-    """The last actuator command with a staleness timeout (the plant-side watchdog).
+    """Actuator commands by stamp, with a staleness timeout (the plant-side watchdog).
+
+    The timeout counts the wall time the plant ran without a command; a stall of the plant process
+    (:meth:`excuse`) does not count, so a machine pause holds the last command (as a DAC does)
+    instead of switching the actuator off.
+
+    :meth:`value` returns the command in effect for the step that starts after ``t_max_ns`` (the
+    newest one stamped <= ``t_max_ns``, see :class:`StampedInputs`), or zeros when there is none or
+    the controller has been silent for longer than ``timeout_s`` (wall time).
 
     Parameters
     ----------
@@ -206,29 +253,51 @@ class HeldCommand:
 
     def __init__(self, n_actuators: int, timeout_s: float):
         self.timeout_s = float(timeout_s)
-        self._value = np.zeros(n_actuators)
+        self._zero = np.zeros(n_actuators)
+        self._value = self._zero
+        self._inputs = StampedInputs()
         self._received_s: float | None = None
         self.stamp_ns: int | None = None
         self.stale_events = 0
+        self.applied_stamp_ns: int | None = None
         self._was_stale = True
 
-    def update(self, voltages_v: np.ndarray, now_s: float, stamp_ns: int | None = None) -> None:
+    def update(self, voltages_v: np.ndarray, now_s: float, stamp_ns: int = 0) -> None:
         self._value = np.asarray(voltages_v, float).reshape(-1)
         self._received_s = now_s
-        self.stamp_ns = stamp_ns
+        self.stamp_ns = stamp_ns if self.stamp_ns is None else max(self.stamp_ns, stamp_ns)
+        self._inputs.add(stamp_ns, self._value)
 
     @property
     def latest_v(self) -> np.ndarray:
         """The last received voltages, whether stale or not."""
         return self._value
 
-    def is_stale(self, now_s: float) -> bool:
-        return self._received_s is None or now_s - self._received_s > self.timeout_s
+    def excuse(self, stall_s: float) -> None:
+        """The plant itself was stalled for ``stall_s`` (a machine pause stops every process): the
+        controller had no chance to answer, so the pause does not count towards the timeout."""
+        if self._received_s is not None and stall_s > 0:
+            self._received_s += stall_s
 
-    def value(self, now_s: float) -> tuple[np.ndarray, bool]:
-        """(voltages, stale): zeros when no fresh command; counts transitions to stale."""
+    def is_stale(self, now_s: float | None) -> bool:
+        if self._received_s is None:
+            return True
+        return now_s is not None and now_s - self._received_s > self.timeout_s
+
+    def value(self, now_s: float | None, t_max_ns: int | None = None) -> tuple[np.ndarray, bool]:
+        """(voltages, stale) of the command stamped <= ``t_max_ns`` (default: the newest).
+
+        Zeros when stale (nothing received, or nothing for ``timeout_s`` before ``now_s``; ``now_s``
+        None: no wall-time timeout, as in lockstep) or when no command is stamped early enough;
+        counts transitions to stale. ``applied_stamp_ns`` is the stamp of the command returned
+        (None for zeros).
+        """
         stale = self.is_stale(now_s)
         if stale and not self._was_stale:
             self.stale_events += 1
         self._was_stale = stale
-        return (np.zeros_like(self._value) if stale else self._value), stale
+        hit = None
+        if not stale:
+            hit = self._inputs.newest_item if t_max_ns is None else self._inputs.at(t_max_ns)
+        self.applied_stamp_ns = None if hit is None else hit[0]
+        return (self._zero if hit is None else hit[1]), stale

@@ -8,7 +8,7 @@ integrated exactly (simulation time never drifts; only the command is late).
 
 from __future__ import annotations
 
-from collections import deque
+import math
 
 import numpy as np
 
@@ -47,27 +47,59 @@ class DeadlineClock:
         self.steps_done += n
 
 
-class TimingStats:
-    """Wake-up lateness, step gaps, overruns and latencies over a bounded recent window.
+class LogHistogram:
+    """Counts of durations in logarithmic bins (2 % wide, 100 ns to 100 s): percentiles in O(bins).
 
-    Parameters
-    ----------
-    window : int
-        Number of recent samples kept for the percentiles (the maxima are over the whole run).
+    Summaries are taken while the plant steps at 1 kHz, so they must not sort a long sample window
+    (a 60 000-sample percentile costs milliseconds, more than a step). The percentile is the upper
+    edge of the bin holding it: at most 2 % high.
     """
 
-    def __init__(self, window: int = 60000):
-        self.lateness_ns: deque[int] = deque(maxlen=window)
-        self.latency_ns: deque[int] = deque(maxlen=window)
+    RATIO = 1.02
+    LO_NS = 100.0
+
+    def __init__(self):
+        self._log_ratio = math.log(self.RATIO)
+        self.n_bins = int(math.ceil(math.log(1e11 / self.LO_NS) / self._log_ratio)) + 2
+        self.counts = np.zeros(self.n_bins, dtype=np.int64)
+        self.total = 0
+
+    def add(self, value_ns: float) -> None:
+        if value_ns <= self.LO_NS:
+            index = 0
+        else:
+            index = min(self.n_bins - 1, 1 + int(math.log(value_ns / self.LO_NS) / self._log_ratio))
+        self.counts[index] += 1
+        self.total += 1
+
+    def percentile_ns(self, q: float) -> float:
+        if not self.total:
+            return float("nan")
+        index = int(np.searchsorted(np.cumsum(self.counts), math.ceil(q / 100.0 * self.total)))
+        return self.LO_NS * self.RATIO ** index  # upper edge of bin `index`
+
+
+class TimingStats:
+    """Wake-up lateness, step gaps, overruns and loop latencies over the whole run.
+
+    Lateness and latency are kept as :class:`LogHistogram` (constant cost per sample and per
+    summary); the maxima are exact.
+    """
+
+    def __init__(self):
+        self.lateness = LogHistogram()
+        self.latency = LogHistogram()
         self.max_lateness_ns = 0
+        self.max_latency_ns = 0
         self.longest_gap_ns = 0
         self.overruns = 0
+        self.late_commands = 0
         self._last_wake_ns: int | None = None
 
     def record_wake(self, now_ns: int, deadline_ns: int, steps_due: int) -> None:
         """Record one wake-up: its lateness, the gap since the last one, the missed steps."""
         late = max(0, now_ns - deadline_ns)
-        self.lateness_ns.append(late)
+        self.lateness.add(late)
         self.max_lateness_ns = max(self.max_lateness_ns, late)
         if self._last_wake_ns is not None:
             self.longest_gap_ns = max(self.longest_gap_ns, now_ns - self._last_wake_ns)
@@ -76,20 +108,21 @@ class TimingStats:
             self.overruns += steps_due - 1
 
     def record_latency(self, latency_ns: int) -> None:
-        self.latency_ns.append(latency_ns)
-
-    @staticmethod
-    def _pct(values, q: float) -> float:
-        return float(np.percentile(np.fromiter(values, float), q)) if values else float("nan")
+        self.latency.add(latency_ns)
+        self.max_latency_ns = max(self.max_latency_ns, latency_ns)
 
     def summary(self) -> dict[str, float]:
         """Percentiles (us / ms) and counters, for /diagnostics."""
         return {
-            "jitter_p50_us": self._pct(self.lateness_ns, 50) / 1e3,
-            "jitter_p99_us": self._pct(self.lateness_ns, 99) / 1e3,
+            "jitter_p50_us": self.lateness.percentile_ns(50) / 1e3,
+            "jitter_p99_us": self.lateness.percentile_ns(99) / 1e3,
             "jitter_max_us": self.max_lateness_ns / 1e3,
+            "wakes": self.lateness.total,
             "longest_gap_ms": self.longest_gap_ns / 1e6,
             "overruns": self.overruns,
-            "latency_p50_ms": self._pct(self.latency_ns, 50) / 1e6,
-            "latency_p99_ms": self._pct(self.latency_ns, 99) / 1e6,
+            "latency_p50_ms": self.latency.percentile_ns(50) / 1e6,
+            "latency_p99_ms": self.latency.percentile_ns(99) / 1e6,
+            "latency_max_ms": self.max_latency_ns / 1e6,
+            "latency_samples": self.latency.total,
+            "late_commands": self.late_commands,
         }
