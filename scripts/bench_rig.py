@@ -98,11 +98,11 @@ def write_hold_profile(path: Path, airspeed_m_s: float, duration_s: float) -> Pa
 
 
 def run_real_time(model_file: str, airspeed_m_s: float, duration_s: float, rate_hz: float, work: Path,
-                  priority: int = 0) -> dict:
+                  priority: int = 0, affinity: str = "auto") -> dict:
     profile = write_hold_profile(work / "rt.yaml", airspeed_m_s, duration_s + 3600.0)
     launcher = RigLauncher(LaunchOptions(model_file=model_file, profile_file=str(profile), quiet=True,
                                          log_dir=str(work / "rt_logs"),
-                                         real_time_priority=priority,
+                                         real_time_priority=priority, cpu_affinity=affinity,
                                          overrides={"plant": {"rate_hz": rate_hz}}))
     watcher = DiagnosticsWatcher()
     try:
@@ -149,10 +149,12 @@ def run_real_time(model_file: str, airspeed_m_s: float, duration_s: float, rate_
     }
 
 
-def run_lockstep(model_file: str, airspeed_m_s: float, sim_s: float, rate_hz: float, work: Path) -> dict:
+def run_lockstep(model_file: str, airspeed_m_s: float, sim_s: float, rate_hz: float, work: Path,
+                 priority: int = 0, affinity: str = "auto") -> dict:
     profile = write_hold_profile(work / "ls.yaml", airspeed_m_s, sim_s)
     launcher = RigLauncher(LaunchOptions(model_file=model_file, profile_file=str(profile), lockstep=True,
                                          quiet=True, log_dir=str(work / "ls_logs"),
+                                         real_time_priority=priority, cpu_affinity=affinity,
                                          overrides={"plant": {"rate_hz": rate_hz}}))
     watcher = DiagnosticsWatcher()
     try:
@@ -183,6 +185,8 @@ def main() -> int:
     parser.add_argument("--airspeed-fraction", type=float, default=0.9, help="x the flutter speed")
     parser.add_argument("--priority", type=int, default=0,
                         help="real_time_priority of every node (SCHED_FIFO; 0 = normal scheduling)")
+    parser.add_argument("--cpu-affinity", choices=("auto", "off"), default="auto",
+                        help="as `vscl-rig up --cpu-affinity` (auto pins the nodes on 2-3 CPUs)")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     args = parser.parse_args()
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
@@ -198,14 +202,17 @@ def main() -> int:
         save_plant_model(build_plant_model(REPO / "config" / "plates" / "bkwd1.yaml"), model_file)
     model = load_plant_model(model_file)
     airspeed = args.airspeed_fraction * (model.flutter_speed_m_s or model.airspeed_range_m_s[1])
-    rt = run_real_time(model_file, airspeed, args.duration, args.rate_hz, work, args.priority)
-    ls = run_lockstep(model_file, airspeed, args.lockstep_sim_s, args.rate_hz, work)
+    rt = run_real_time(model_file, airspeed, args.duration, args.rate_hz, work, args.priority, args.cpu_affinity)
+    ls = run_lockstep(model_file, airspeed, args.lockstep_sim_s, args.rate_hz, work, args.priority,
+                      args.cpu_affinity)
     result = {"machine": {"cpus": os.cpu_count(), "load_average": os.getloadavg()},
+              "real_time_priority": args.priority, "cpu_affinity": args.cpu_affinity,
               "model": model.plate_name, "airspeed_m_s": airspeed, "real_time": rt, "lockstep": ls}
     if args.json:
         print(json.dumps(result, indent=1))
     else:
-        print(f"model {model.plate_name}, airspeed {airspeed:.1f} m/s, load average {os.getloadavg()}")
+        print(f"model {model.plate_name}, airspeed {airspeed:.1f} m/s, load average {os.getloadavg()}, "
+              f"real_time_priority {args.priority}, cpu_affinity {args.cpu_affinity}")
         print(f"real time {rt['rate_hz']:g} Hz over {rt['duration_s']:.1f} s simulated:")
         keys = ("achieved_rate_hz", "rate_error_percent", "drift_ms", "max_lag_ms", "jitter_p50_us",
                 "jitter_p99_us", "jitter_max_us", "overruns", "longest_gap_ms", "latency_p50_ms",

@@ -20,3 +20,5 @@
     diagnostics_period_s: 0.2
     # SCHED_FIFO priority of the node's thread (1-99; 0 = normal scheduling; needs CAP_SYS_NICE, else a warning)
     real_time_priority: 0
+    # CPUs the node's threads run on, e.g. '0' or '0,2-3' (empty: any)
+    cpu_affinity: ""

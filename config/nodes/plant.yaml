@@ -16,6 +16,8 @@
     lockstep: false
     # SCHED_FIFO priority of the node's thread (1-99; 0 = normal scheduling; needs CAP_SYS_NICE, else a warning)
     real_time_priority: 0
+    # CPUs the node's threads run on, e.g. '0' or '0,2-3' (empty: any)
+    cpu_affinity: ""
     # lockstep: wall time to wait for a command/airspeed before treating it as stale
     lockstep_timeout_s: 1.0
     # lockstep: wall time to wait for the first command

@@ -67,7 +67,7 @@ def run(args) -> int:
     options = LaunchOptions(model_file=_model_file(args), profile_file=profile, open_loop=args.open_loop,
                             lockstep=args.lockstep, record_bag=args.record, overrides=overrides,
                             timeout_s=args.timeout, log_dir=args.log_dir, quiet=args.quiet,
-                            real_time_priority=args.real_time_priority)
+                            real_time_priority=args.real_time_priority, cpu_affinity=args.cpu_affinity)
     code, result = RigLauncher(options).run()
     if args.json:
         print_json(result)
@@ -94,6 +94,8 @@ def add_parser(subparsers) -> None:
     p.add_argument("--param", action="append", metavar="NODE.NAME=VALUE",
                    help="override a node parameter (repeatable), e.g. plant.rate_hz=500")
     p.add_argument("--timeout", type=float, metavar="S", help="wall-clock limit of the run, s")
+    p.add_argument("--cpu-affinity", choices=("auto", "off"), default="auto",
+                   help="auto: on 2-3 CPUs pin plant+tunnel to one and sensor+controller to another (default)")
     p.add_argument("--real-time-priority", type=_priority, default=0, metavar="N",
                    help="run every node's thread under SCHED_FIFO priority N (1-99; needs CAP_SYS_NICE)")
     p.add_argument("--log-dir", metavar="DIR", help="directory for the nodes' logs (default: a temp dir)")

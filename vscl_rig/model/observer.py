@@ -101,13 +101,13 @@ class ObserverController:
         return Ad @ x_hat + Bd @ np.concatenate([u, y])
 
     def _saturate(self, u_raw: np.ndarray, enabled: bool) -> np.ndarray:
-        self.max_abs_unsaturated_v = max(self.max_abs_unsaturated_v, float(np.max(np.abs(u_raw))))
-        u = np.clip(u_raw, -self.voltage_limit_v, self.voltage_limit_v)
-        if np.any(u != u_raw):
+        self.max_abs_unsaturated_v = max(self.max_abs_unsaturated_v, float(np.abs(u_raw).max()))
+        u = u_raw.clip(-self.voltage_limit_v, self.voltage_limit_v)
+        if (u != u_raw).any():
             self.saturated_samples += 1
         if not enabled:
             u = np.zeros_like(u)
-        if not np.all(np.isfinite(u)):  # a diverged estimate never reaches the actuator
+        if not np.isfinite(u).all():  # a diverged estimate never reaches the actuator
             self.resets += 1
             self.reset()
             u = np.zeros(self.n_actuators)

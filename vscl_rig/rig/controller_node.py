@@ -24,7 +24,8 @@ from vscl_rig.model.observer import ObserverController
 from vscl_rig.rig import topics
 from vscl_rig.rig.core.controller_law import Watchdog
 from vscl_rig.rig.core.params import CONTROLLER_PARAMS
-from vscl_rig.rig.node_common import OK, WARN, RigNode, run_node, set_stamp, stamp_to_ns
+from vscl_rig.rig.node_common import OK, WARN, RigNode, run_node
+from vscl_rig.rig.wire import JointStateEncoder, WireError, decode_joint_state, decode_stamped_xyz
 
 _STALL_S = 0.03  # a loop iteration this long (the poll waits 10 ms at most) means the process stalled
 
@@ -43,13 +44,13 @@ class ControllerNode(RigNode):
         self.period_ns = int(round(1e9 / p["sample_rate_hz"]))
         self.pub = topics.create_publisher(self, "/controller/actuator_voltage")
         self.diagnostics_pub = topics.create_publisher(self, "/diagnostics")
-        hot = [topics.create_subscription(self, "/sensor/voltage", self._on_sensor),
-               topics.create_subscription(self, "/tunnel/airspeed", self._on_airspeed)]
+        hot = [topics.create_subscription(self, "/sensor/voltage", self._on_sensor, raw=True),
+               topics.create_subscription(self, "/tunnel/airspeed", self._on_airspeed, raw=True)]
         # every sample in order, also in real time: after a stall the observer runs through the
         # backlog exactly (a few ms) instead of jumping over a gap with a held measurement
         self.use_fast_subscriptions(hot)
-        self._msg = topics.message_class("/controller/actuator_voltage")()
-        self._msg.name = [f"afc_actuator{j + 1}" for j in range(self.model.n_actuators)]
+        self._encoder = JointStateEncoder([f"afc_actuator{j + 1}" for j in range(self.model.n_actuators)])
+        self._last_bytes = self._encoder.encode(0, np.zeros(self.model.n_actuators))
         self.airspeeds: deque[tuple[int, float]] = deque(maxlen=4096)
         self.pending: deque[tuple[int, np.ndarray]] = deque()
         self.last_stamp_ns = -1
@@ -66,21 +67,29 @@ class ControllerNode(RigNode):
         elif name == "enabled":
             self.get_logger().info(f"controller {'enabled' if value else 'disabled (open loop)'}")
 
-    def _on_airspeed(self, msg) -> None:
-        self.airspeeds.append((stamp_to_ns(msg.header.stamp), float(msg.vector.x)))
+    def _on_airspeed(self, data: bytes) -> None:
+        try:
+            stamp_ns, airspeed_m_s, _, _ = decode_stamped_xyz(data)
+        except WireError as exc:
+            self.get_logger().warning(f"airspeed ignored: {exc}", throttle_duration_sec=1.0)
+            return
+        self.airspeeds.append((stamp_ns, airspeed_m_s))
         if self.params["lockstep"]:
             self._process_pending()
 
-    def _on_sensor(self, msg) -> None:
-        t_ns = stamp_to_ns(msg.header.stamp)
+    def _on_sensor(self, data: bytes) -> None:
+        try:
+            t_ns, y, _ = decode_joint_state(data)
+        except WireError as exc:
+            self.get_logger().warning(f"sensor sample ignored: {exc}", throttle_duration_sec=1.0)
+            return
         if t_ns == self.last_stamp_ns:
-            self.pub.publish(self._msg)  # a re-sent sample (start-up): re-send the same command
+            self.pub.publish(self._last_bytes)  # a re-sent sample (start-up): re-send the same command
             return
         if t_ns < self.last_stamp_ns or any(t == t_ns for t, _ in self.pending):
             return
-        y = np.asarray(msg.position, float)
-        if y.size != self.law.n_sensors or not np.all(np.isfinite(y)):
-            self.get_logger().warning(f"sensor sample {list(msg.position)!r} ignored", throttle_duration_sec=1.0)
+        if y.size != self.law.n_sensors or not np.isfinite(y).all():
+            self.get_logger().warning(f"sensor sample {y.tolist()!r} ignored", throttle_duration_sec=1.0)
             return
         self.watchdog.feed(time.perf_counter())
         self.pending.append((t_ns, y))
@@ -113,11 +122,10 @@ class ControllerNode(RigNode):
             self.samples += 1
 
     def _publish(self, t_ns: int, u: np.ndarray) -> None:
-        set_stamp(self._msg.header.stamp, t_ns)
-        self._msg.position = u.tolist()
-        self.pub.publish(self._msg)
+        self._last_bytes = self._encoder.encode(t_ns, u)
+        self.pub.publish(self._last_bytes)
         self.last_command = u
-        self.max_abs_command_v = max(self.max_abs_command_v, float(np.max(np.abs(u), initial=0.0)))
+        self.max_abs_command_v = max(self.max_abs_command_v, float(np.abs(u).max(initial=0.0)))
 
     def run(self) -> None:
         next_diag = last = time.perf_counter()

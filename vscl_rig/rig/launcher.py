@@ -52,6 +52,19 @@ def config_dir() -> Path:
     raise InputError(f"cannot find the vscl_rig config directory (looked in {[str(c) for c in candidates]})")
 
 
+def auto_cpu_layout(cpus: list[int]) -> dict[str, int]:
+    """Where ``cpu_affinity: auto`` puts the nodes: {node: cpu}, empty when it does not pin.
+
+    On two (or three) CPUs the kernel's placement of the four busy processes costs a quarter of the
+    lockstep speed (measured with scripts/bench_rig.py: 2.0 x real time unpinned, 2.5-2.7 x with the
+    plant and the tunnel on one CPU and the sensor and the controller on the other; 1.9 x and 2.2 x
+    for the two other pairings). With four or more CPUs nothing is pinned (not measured).
+    """
+    if not 2 <= len(cpus) <= 3:
+        return {}
+    return {"plant": cpus[0], "tunnel": cpus[0], "sensor": cpus[1], "controller": cpus[1]}
+
+
 def node_command(name: str) -> list[str]:
     """How to start a node: its console script next to this Python, on PATH, or ``python -m``."""
     exe = f"vscl-rig-{name}"
@@ -76,6 +89,8 @@ def format_param(value: Any) -> str:
         return "true" if value else "false"
     if isinstance(value, float):
         return repr(value)
+    if isinstance(value, str) and value != yaml.safe_load(value if value else "''"):
+        return repr(value)  # a string ROS would read as a number or a bool: quote it ('0', 'true')
     return str(value)
 
 
@@ -114,6 +129,9 @@ class LaunchOptions:
         Wall-clock limit of the run.
     real_time_priority : int
         SCHED_FIFO priority of every node's thread (0: normal scheduling).
+    cpu_affinity : str
+        "auto": on a host with 2 or 3 usable CPUs pin the plant and the tunnel to one and the sensor
+        and the controller to another (:func:`auto_cpu_layout`); "off": let the kernel place them.
     log_dir : str or None
         Where the nodes' stdout/stderr go (a temporary directory if None).
     """
@@ -128,6 +146,7 @@ class LaunchOptions:
     log_dir: str | None = None
     quiet: bool = False
     real_time_priority: int = 0
+    cpu_affinity: str = "auto"
 
 
 class _Monitor:
@@ -216,6 +235,10 @@ class RigLauncher:
             params["lockstep"] = True
         if name in NODES and o.real_time_priority:
             params["real_time_priority"] = int(o.real_time_priority)
+        if name in NODES and o.cpu_affinity == "auto":
+            cpus = auto_cpu_layout(sorted(os.sched_getaffinity(0))).get(name)
+            if cpus is not None:
+                params["cpu_affinity"] = str(cpus)
         if name in ("plant", "sensor") and self.recorder:
             params["start_min_subscribers"] = 2  # one rig subscriber (sensor/tunnel, controller) + the recorder
         if name == "sensor" and o.lockstep:

@@ -9,6 +9,7 @@ core, and publish. Every node runs a ``spin_once`` loop on a ``SingleThreadedExe
 from __future__ import annotations
 
 import ctypes
+import gc
 import os
 import sys
 import time
@@ -22,7 +23,7 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 
 from vscl_rig.errors import ConfigError, VsclError
-from vscl_rig.rig.core.params import ParamSpec, check_runtime_change, validate_params
+from vscl_rig.rig.core.params import ParamSpec, check_runtime_change, parse_cpu_list, validate_params
 
 NS_PER_S = 1_000_000_000
 
@@ -50,14 +51,15 @@ class FastSubscriptions:
     lacks the (internal) wait-set API.
     """
 
-    def __init__(self, node: Node, subscriptions: list, latest_only: tuple = ()):
+    def __init__(self, node: Node, subscriptions: list):
         from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
         from rclpy.signals import SignalHandlerGuardCondition
 
         self.subscriptions = list(subscriptions)
-        self.latest_only = {id(s) for s in latest_only}
+        self._entries = [(s.handle, s.handle.pointer, s.msg_type, s.raw, s.callback) for s in self.subscriptions]
         self.wait_set = _rclpy.WaitSet(len(self.subscriptions), 1, 0, 0, 0, 0, node.context.handle)
         self.sigint_guard = SignalHandlerGuardCondition(context=node.context)
+        self._guard = self.sigint_guard.handle
         self.detached = []
         node_subscriptions = getattr(node, "_subscriptions", None)
         if isinstance(node_subscriptions, list):
@@ -76,31 +78,25 @@ class FastSubscriptions:
         self.detached = []
 
     def poll(self, timeout_s: float) -> int:
-        """Wait up to ``timeout_s`` for messages; run the callbacks of all that are there."""
+        """Wait up to ``timeout_s`` for messages; run the callbacks of all that are there, in order."""
         ws = self.wait_set
         ws.clear_entities()
-        for sub in self.subscriptions:
-            ws.add_subscription(sub.handle)
-        ws.add_guard_condition(self.sigint_guard.handle)
+        for entry in self._entries:
+            ws.add_subscription(entry[0])
+        ws.add_guard_condition(self._guard)
         ws.wait(int(timeout_s * 1e9))
         ready = ws.get_ready_entities("subscription")
         taken = 0
-        for sub in self.subscriptions:
-            if sub.handle.pointer not in ready:
+        for handle, pointer, msg_type, raw, callback in self._entries:
+            if pointer not in ready:
                 continue
-            latest = None
             while True:
-                with sub.handle:
-                    info = sub.handle.take_message(sub.msg_type, sub.raw)
+                with handle:
+                    info = handle.take_message(msg_type, raw)
                 if info is None:
                     break
                 taken += 1
-                if id(sub) in self.latest_only:
-                    latest = info[0]  # a backlog after a stall: only the newest sample matters
-                else:
-                    sub.callback(info[0])
-            if latest is not None:
-                sub.callback(latest)
+                callback(info[0])
         return taken
 
 
@@ -131,21 +127,24 @@ class RigNode(Node):
         self._wall_start = time.perf_counter()
         self._fast: FastSubscriptions | None = None
         self._next_slow_spin = 0.0
-        self._set_scheduling(self.params.get("real_time_priority", 0))
+        self._set_scheduling()
 
-    def _set_scheduling(self, priority: int) -> None:
-        """Timer slack 1 ns (sleeps wake on time) and, if asked, SCHED_FIFO for every thread (Linux).
+    def _set_scheduling(self) -> None:
+        """Timer slack 1 ns (sleeps wake on time), CPU affinity and SCHED_FIFO priority (Linux).
 
-        Every thread of the process, not only this one: the middleware's delivery threads (Fast DDS
-        shared-memory listeners, event thread) carry each message to the waiting node; left at normal
-        priority they were starved by the real-time threads (measured: loop latency p99 25 ms instead
-        of 2.7 ms). Called once the node exists and again by :func:`run_node` before the loop.
+        Affinity and priority go to every thread of the process, not only this one: the
+        middleware's delivery threads (Fast DDS shared-memory listeners, event thread) carry each
+        message to the waiting node; left at normal priority they were starved by the real-time
+        threads (measured: loop latency p99 25 ms instead of 2.7 ms). Called once the node exists
+        and again by :func:`run_node` before the loop (threads started since).
         """
         try:
             ctypes.CDLL(None, use_errno=True).prctl(29, ctypes.c_ulong(1), 0, 0, 0)  # PR_SET_TIMERSLACK
         except (OSError, AttributeError):
             pass
-        if priority <= 0:
+        priority = int(self.params.get("real_time_priority", 0))
+        cpus = parse_cpu_list(self.params.get("cpu_affinity", ""))
+        if priority <= 0 and not cpus:
             return
         try:
             tids = [int(t) for t in os.listdir("/proc/self/task")]
@@ -153,29 +152,29 @@ class RigNode(Node):
             tids = [0]
         for tid in tids:
             try:
-                os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(priority))
+                if cpus:
+                    os.sched_setaffinity(tid, cpus)
+                if priority > 0:
+                    os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(priority))
             except ProcessLookupError:
                 continue
             except (OSError, AttributeError) as exc:
-                if not getattr(self, "_priority_warned", False):
-                    self._priority_warned = True
-                    self.get_logger().warning(f"real_time_priority={priority}: not permitted here ({exc}); "
-                                              "running with normal scheduling")
+                if not getattr(self, "_scheduling_warned", False):
+                    self._scheduling_warned = True
+                    self.get_logger().warning(
+                        f"real_time_priority={priority}, cpu_affinity={self.params.get('cpu_affinity', '')!r}: "
+                        f"not permitted here ({exc}); running with normal scheduling")
                 return
 
-    def use_fast_subscriptions(self, subscriptions: list, latest_only: tuple = ()) -> None:
-        """Take these (high-rate) subscriptions with :class:`FastSubscriptions` in :meth:`spin_some`.
-
-        For those in ``latest_only`` only the newest of the waiting messages is handled (real time:
-        after a stall a controller acts on the latest measurement, not on a backlog).
-        """
+    def use_fast_subscriptions(self, subscriptions: list) -> None:
+        """Take these (high-rate) subscriptions with :class:`FastSubscriptions` in :meth:`spin_some`."""
         try:
-            self._fast = FastSubscriptions(self, subscriptions, latest_only)
+            self._fast = FastSubscriptions(self, subscriptions)
         except (ImportError, AttributeError, TypeError) as exc:
             self.get_logger().warning(f"fast wait set unavailable ({exc}); using the executor")
             self._fast = None
 
-    def spin_some(self, timeout_s: float, slow_period_s: float = 0.05) -> None:
+    def spin_some(self, timeout_s: float, slow_period_s: float = 0.1) -> None:
         """Wait for and handle messages: the hot ones directly, the rest every ``slow_period_s``."""
         if self._fast is None:
             self.executor_.spin_once(timeout_sec=timeout_s)
@@ -190,8 +189,9 @@ class RigNode(Node):
         else:
             self._fast.poll(timeout_s)
 
-    def spin_slow(self, slow_period_s: float = 0.05) -> None:
-        """Every ``slow_period_s``: parameters, services, set-points, /diagnostics (a few per period)."""
+    def spin_slow(self, slow_period_s: float = 0.1) -> None:
+        """Every ``slow_period_s``: parameters, services, set-points (a few per period; an executor pass
+        costs about 0.13 ms even when idle, so not every step)."""
         if self._fast is None:
             return
         now = time.perf_counter()
@@ -269,7 +269,9 @@ def run_node(node_factory: Callable[[], RigNode], prog: str, args: list[str] | N
     node = None
     try:
         node = node_factory()
-        node._set_scheduling(node.params.get("real_time_priority", 0))  # threads started since
+        node._set_scheduling()  # threads started since
+        gc.collect()
+        gc.freeze()  # the start-up objects (rclpy, numpy, the model) stay out of the loop's collections
         node.run()
         return 0
     except (KeyboardInterrupt, ExternalShutdownException):

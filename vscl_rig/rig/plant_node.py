@@ -41,7 +41,8 @@ from vscl_rig.rig.core.frozen_k import FrozenKPlant
 from vscl_rig.rig.core.params import PLANT_PARAMS
 from vscl_rig.rig.core.plant_sim import HeldCommand, PlantSimulator, StampedInputs
 from vscl_rig.rig.core.timing import DeadlineClock, TimingStats
-from vscl_rig.rig.node_common import ERROR, OK, WARN, RigNode, run_node, set_stamp, stamp_to_ns
+from vscl_rig.rig.node_common import ERROR, OK, WARN, RigNode, run_node, set_stamp
+from vscl_rig.rig.wire import JointStateEncoder, StampedXyzEncoder, WireError, decode_joint_state, decode_stamped_xyz
 
 _LATENCY_RING = 4096
 _WAKE_GUARD_NS = 150_000  # stop waiting for messages this long before a deadline; sleep the rest
@@ -77,17 +78,16 @@ class PlantNode(RigNode):
         self.tip_pub = topics.create_publisher(self, "/plant/tip_displacement")
         self.diagnostics_pub = topics.create_publisher(self, "/diagnostics")
         self.config_pub = topics.create_publisher(self, "/rig/config")
-        hot = [topics.create_subscription(self, "/controller/actuator_voltage", self._on_command),
-               topics.create_subscription(self, "/tunnel/airspeed", self._on_airspeed)]
+        hot = [topics.create_subscription(self, "/controller/actuator_voltage", self._on_command, raw=True),
+               topics.create_subscription(self, "/tunnel/airspeed", self._on_airspeed, raw=True)]
         self.use_fast_subscriptions(hot)  # every one: the inputs are looked up by stamp
         topics.create_subscription(self, "/plant/tip_force", self._on_tip_force)
         topics.create_subscription(self, "/plant/tip_impulse", self._on_tip_impulse)
 
-        self._state_msg = topics.message_class("/plant/state")()
         n = self.model.n_modes
-        self._state_msg.name = [f"mode{i + 1}" for i in range(n)]
-        self._tip_msg = topics.message_class("/plant/tip_displacement")()
-        self._tip_msg.point.x, self._tip_msg.point.y = (float(c) for c in self.model.tip_position_m[:2])
+        self._state_encoder = JointStateEncoder([f"mode{i + 1}" for i in range(n)], n_velocity=n)
+        self._tip_encoder = StampedXyzEncoder(topics.message_class("/plant/tip_displacement"))
+        self._tip_xy = tuple(float(c) for c in self.model.tip_position_m[:2])
         self._clock_msg = topics.message_class("/clock")()
         clock_hz = p["clock_rate_hz"]
         self._clock_every = 1 if clock_hz <= 0 else max(1, int(round(p["rate_hz"] / clock_hz)))
@@ -98,15 +98,18 @@ class PlantNode(RigNode):
             f"at {p['rate_hz']:g} Hz")
 
     # ------------------------------------------------------------------ subscriptions
-    def _on_command(self, msg) -> None:
+    def _on_command(self, data: bytes) -> None:
         now_ns = time.perf_counter_ns()
-        volts = np.asarray(msg.position, float)
-        if volts.size != self.model.n_actuators or not np.all(np.isfinite(volts)):
-            self.get_logger().warning(f"ignored actuator command {list(msg.position)!r} (expected "
+        try:
+            stamp_ns, volts, _ = decode_joint_state(data)
+        except WireError as exc:
+            self.get_logger().warning(f"ignored actuator command: {exc}", throttle_duration_sec=1.0)
+            return
+        if volts.size != self.model.n_actuators or not np.isfinite(volts).all():
+            self.get_logger().warning(f"ignored actuator command {volts.tolist()!r} (expected "
                                       f"{self.model.n_actuators} finite voltages)",
                                       throttle_duration_sec=1.0)
             return
-        stamp_ns = stamp_to_ns(msg.header.stamp)
         self.command.update(volts, now_ns * 1e-9, stamp_ns)
         if self.sim.dt_ns:
             step = stamp_ns // self.sim.dt_ns
@@ -115,8 +118,13 @@ class PlantNode(RigNode):
                 self.stats.record_latency(now_ns - int(self._pub_wall_ns[slot]))
                 self._pub_step[slot] = -1  # count each step once
 
-    def _on_airspeed(self, msg) -> None:
-        self.airspeeds.add(stamp_to_ns(msg.header.stamp), float(msg.vector.x))
+    def _on_airspeed(self, data: bytes) -> None:
+        try:
+            stamp_ns, airspeed_m_s, _, _ = decode_stamped_xyz(data)
+        except WireError as exc:
+            self.get_logger().warning(f"ignored airspeed: {exc}", throttle_duration_sec=1.0)
+            return
+        self.airspeeds.add(stamp_ns, airspeed_m_s)
         self.first_airspeed = True
 
     def _on_tip_force(self, msg) -> None:
@@ -152,21 +160,17 @@ class PlantNode(RigNode):
 
     def _publish_step(self) -> None:
         """Publish /plant/state, /plant/tip_displacement and /clock for the current step."""
-        t_ns = self.sim.time_ns
-        sm = self._state_msg
-        set_stamp(sm.header.stamp, t_ns)
-        sm.position = self.sim.q.tolist()
-        sm.velocity = self.sim.dq.tolist()
-        tm = self._tip_msg
-        tm.header.stamp = sm.header.stamp
-        tm.point.z = self.sim.tip_displacement_m
-        slot = self.sim.step_index % _LATENCY_RING
+        sim = self.sim
+        t_ns = sim.time_ns
+        state = self._state_encoder.encode(t_ns, sim.q, sim.dq)
+        tip = self._tip_encoder.encode(t_ns, *self._tip_xy, sim.tip_displacement_m)
+        slot = sim.step_index % _LATENCY_RING
         self._pub_wall_ns[slot] = time.perf_counter_ns()
-        self._pub_step[slot] = self.sim.step_index
-        self.state_pub.publish(sm)
-        self.tip_pub.publish(tm)
-        if self.sim.step_index % self._clock_every == 0:
-            self._clock_msg.clock = sm.header.stamp
+        self._pub_step[slot] = sim.step_index
+        self.state_pub.publish(state)
+        self.tip_pub.publish(tip)
+        if sim.step_index % self._clock_every == 0:
+            set_stamp(self._clock_msg.clock, t_ns)
             self.clock_pub.publish(self._clock_msg)
 
     def _apply_inputs(self, now_ns: int | None) -> None:

@@ -17,7 +17,8 @@ from vscl_rig.model.modelfile import load_plant_model
 from vscl_rig.rig import topics
 from vscl_rig.rig.core.params import SENSOR_PARAMS
 from vscl_rig.rig.core.sensor_model import SampleClock, SensorModel
-from vscl_rig.rig.node_common import OK, WARN, RigNode, run_node, stamp_to_ns
+from vscl_rig.rig.node_common import OK, WARN, RigNode, run_node
+from vscl_rig.rig.wire import JointStateEncoder, WireError, decode_joint_state
 
 
 class SensorNode(RigNode):
@@ -35,32 +36,34 @@ class SensorNode(RigNode):
         self.clock = SampleClock(p["sample_rate_hz"])
         self.pub = topics.create_publisher(self, "/sensor/voltage")
         self.diagnostics_pub = topics.create_publisher(self, "/diagnostics")
-        state_sub = topics.create_subscription(self, "/plant/state", self._on_state)
+        state_sub = topics.create_subscription(self, "/plant/state", self._on_state, raw=True)
         self.use_fast_subscriptions([state_sub])  # every state in order (the controller's observer needs each)
-        self._msg = topics.message_class("/sensor/voltage")()
-        self._msg.name = [f"afc_sensor{j + 1}" for j in range(self.sensor.n_sensors)]
+        self._encoder = JointStateEncoder([f"afc_sensor{j + 1}" for j in range(self.sensor.n_sensors)])
+        self._last_bytes: bytes | None = None
         self.samples = 0
         self.last_stamp_ns = 0
         self.last_voltage = np.zeros(self.sensor.n_sensors)
 
-    def _on_state(self, msg) -> None:
-        t_ns = stamp_to_ns(msg.header.stamp)
+    def _on_state(self, data: bytes) -> None:
+        try:
+            t_ns, q, _ = decode_joint_state(data)
+        except WireError as exc:
+            self.get_logger().warning(f"/plant/state sample ignored: {exc}", throttle_duration_sec=1.0)
+            return
         if t_ns == self.last_stamp_ns and self.samples:
-            self.pub.publish(self._msg)  # a re-sent state (start-up): re-send the same sample
+            self.pub.publish(self._last_bytes)  # a re-sent state (start-up): re-send the same sample
             return
         if not self.samples and self.pub.get_subscription_count() < self.params["start_min_subscribers"]:
             return  # not every subscriber matched yet: the plant re-sends its first state (lockstep)
         if not self.clock.due(t_ns):
             return
-        q = np.asarray(msg.position, float)
         if q.size != self.model.n_modes:
             self.get_logger().warning(f"state with {q.size} modes ignored (model has {self.model.n_modes})",
                                       throttle_duration_sec=1.0)
             return
         y = self.sensor.sample(q)
-        self._msg.header.stamp = msg.header.stamp
-        self._msg.position = y.tolist()
-        self.pub.publish(self._msg)
+        self._last_bytes = self._encoder.encode(t_ns, y)
+        self.pub.publish(self._last_bytes)
         self.samples += 1
         self.last_stamp_ns = t_ns
         self.last_voltage = y

@@ -113,8 +113,9 @@ def create_publisher(node, topic_name: str):
     return node.create_publisher(message_class(topic_name), topic.name, qos_profile(topic.qos))
 
 
-def create_subscription(node, topic_name: str, callback):
-    """Subscription to a documented topic with its documented type and QoS."""
+def create_subscription(node, topic_name: str, callback, raw: bool = False):
+    """Subscription to a documented topic with its documented type and QoS (``raw``: the callback
+    gets the serialized bytes, see :mod:`vscl_rig.rig.wire`)."""
     topic = TOPICS[topic_name]
     return node.create_subscription(message_class(topic_name), topic.name, callback,
-                                    qos_profile(topic.qos))
+                                    qos_profile(topic.qos), raw=raw)

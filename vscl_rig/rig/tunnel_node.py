@@ -20,7 +20,8 @@ from std_srvs.srv import Trigger
 from vscl_rig.rig import topics
 from vscl_rig.rig.core.params import TUNNEL_PARAMS
 from vscl_rig.rig.core.tunnel_logic import TunnelLogic, load_profile
-from vscl_rig.rig.node_common import ERROR, OK, RigNode, run_node, set_stamp, stamp_to_ns
+from vscl_rig.rig.node_common import ERROR, OK, RigNode, run_node
+from vscl_rig.rig.wire import StampedXyzEncoder, WireError, decode_stamped_xyz
 
 
 class TunnelNode(RigNode):
@@ -33,12 +34,14 @@ class TunnelNode(RigNode):
                                  p["safe_airspeed_m_s"], p["amplitude_window_s"])
         self.pub = topics.create_publisher(self, "/tunnel/airspeed")
         self.diagnostics_pub = topics.create_publisher(self, "/diagnostics")
-        self.use_fast_subscriptions([topics.create_subscription(self, "/plant/tip_displacement", self._on_tip)])
+        hot = [topics.create_subscription(self, "/plant/tip_displacement", self._on_tip, raw=True),
+               topics.create_subscription(self, "/diagnostics", self._on_diagnostics)]  # ~20/s: the plant's divergence
         topics.create_subscription(self, "/tunnel/airspeed_setpoint", self._on_setpoint)
         topics.create_subscription(self, "/tunnel/reset_trip", lambda _msg: self._reset("topic"))
-        topics.create_subscription(self, "/diagnostics", self._on_diagnostics)
+        self.use_fast_subscriptions(hot)
         self.create_service(Trigger, topics.RESET_TRIP_SERVICE, self._on_reset_service)
-        self._msg = topics.message_class("/tunnel/airspeed")()
+        self._encoder = StampedXyzEncoder(topics.message_class("/tunnel/airspeed"))
+        self._last_bytes: bytes | None = None
         self.period_ns = int(round(1e9 / p["rate_hz"]))
         self.last_tip_ns: int | None = None
         self.next_pub_ns = 0
@@ -46,16 +49,20 @@ class TunnelNode(RigNode):
         self._last_logged = ""
 
     # ------------------------------------------------------------------ inputs
-    def _on_tip(self, msg) -> None:
-        t_ns = stamp_to_ns(msg.header.stamp)
+    def _on_tip(self, data: bytes) -> None:
+        try:
+            t_ns, _, _, tip_m = decode_stamped_xyz(data)
+        except WireError as exc:
+            self.get_logger().warning(f"tip displacement ignored: {exc}", throttle_duration_sec=1.0)
+            return
         if self.last_tip_ns is not None and t_ns <= self.last_tip_ns:
-            if t_ns == self.last_tip_ns and self.params["lockstep"]:
-                self.pub.publish(self._msg)  # a re-sent step (start-up): re-send the same airspeed
+            if t_ns == self.last_tip_ns and self.params["lockstep"] and self._last_bytes is not None:
+                self.pub.publish(self._last_bytes)  # a re-sent step (start-up): re-send the same airspeed
             return
         self.last_tip_ns = t_ns
         self.samples += 1
         t_s = t_ns * 1e-9
-        self.logic.observe_tip(t_s, float(msg.point.z))
+        self.logic.observe_tip(t_s, tip_m)
         airspeed = self.logic.update(t_s)
         if self.params["lockstep"] or t_ns >= self.next_pub_ns:
             self.next_pub_ns = t_ns + self.period_ns
@@ -91,9 +98,8 @@ class TunnelNode(RigNode):
 
     # ------------------------------------------------------------------ outputs
     def _publish(self, t_ns: int, airspeed_m_s: float) -> None:
-        set_stamp(self._msg.header.stamp, t_ns)
-        self._msg.vector.x = float(airspeed_m_s)
-        self.pub.publish(self._msg)
+        self._last_bytes = self._encoder.encode(t_ns, float(airspeed_m_s))
+        self.pub.publish(self._last_bytes)
 
     def _log_message(self) -> None:
         if self.logic.last_message != self._last_logged:

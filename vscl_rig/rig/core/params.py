@@ -94,6 +94,26 @@ def one_of(*choices: str) -> Check:
     return check
 
 
+def parse_cpu_list(text: str) -> set[int]:
+    """``"0"``, ``"0,2"``, ``"1-3"`` -> set of CPU numbers (``""``: empty = no pinning). ValueError if bad."""
+    cpus: set[int] = set()
+    for part in filter(None, (p.strip() for p in str(text).split(","))):
+        lo, sep, hi = part.partition("-")
+        a, b = int(lo), int(hi) if sep else int(lo)
+        if a < 0 or b < a:
+            raise ValueError(part)
+        cpus.update(range(a, b + 1))
+    return cpus
+
+
+def cpu_list(value: str) -> str | None:
+    try:
+        parse_cpu_list(value)
+    except ValueError:
+        return "must be a CPU list such as '0', '0,2' or '1-3' (empty: any CPU)"
+    return None
+
+
 def mode_shape(value: str) -> str | None:
     """``flutter`` (critical eigenvector), ``none`` or ``modeN`` (N >= 1)."""
     if value in ("flutter", "none"):
@@ -122,6 +142,8 @@ def coerce(spec: ParamSpec, value: Any, node_name: str) -> Any:
     elif want is str:
         if isinstance(value, str):
             return value
+        if spec.check is cpu_list and isinstance(value, int) and not isinstance(value, bool):
+            return str(value)  # `-p cpu_affinity:=0` arrives as an integer
     raise ConfigError(f"{where}={value!r}: expected a {spec.type_name}, got {type(value).__name__}")
 
 
@@ -161,6 +183,10 @@ def check_runtime_change(specs: Iterable[ParamSpec], name: str, value: Any, node
 REAL_TIME_PRIORITY = ParamSpec("real_time_priority", 0, "SCHED_FIFO priority of the node's thread (1-99; "
                                "0 = normal scheduling; needs CAP_SYS_NICE, else a warning)", at_most_int(99))
 
+#: shared by every node: the CPUs its threads may run on (the launcher pins the lockstep graph)
+CPU_AFFINITY = ParamSpec("cpu_affinity", "", "CPUs the node's threads run on, e.g. '0' or '0,2-3' (empty: any)",
+                         cpu_list)
+
 PLANT_PARAMS = [
     ParamSpec("model_file", "", "plant model file (.npz from `vscl-rig build`); required"),
     ParamSpec("rate_hz", 1000.0, "integration step rate (simulation time), Hz", at_most(20000.0)),
@@ -172,6 +198,7 @@ PLANT_PARAMS = [
               at_most(100.0)),
     ParamSpec("lockstep", False, "wait for the controller's command and the tunnel's airspeed each step"),
     REAL_TIME_PRIORITY,
+    CPU_AFFINITY,
     ParamSpec("lockstep_timeout_s", 1.0, "lockstep: wall time to wait for a command/airspeed "
               "before treating it as stale", positive),
     ParamSpec("startup_timeout_s", 60.0, "lockstep: wall time to wait for the first command", positive),
@@ -207,6 +234,7 @@ SENSOR_PARAMS = [
     ParamSpec("start_min_subscribers", 1, "publish the first sample only once /sensor/voltage has this many "
               "subscribers (the controller; +1 per recorder that must not miss the start)", non_negative),
     REAL_TIME_PRIORITY,
+    CPU_AFFINITY,
 ]
 
 CONTROLLER_PARAMS = [
@@ -223,6 +251,7 @@ CONTROLLER_PARAMS = [
               "sample interval ahead (`vscl-rig up` sets it from the plant and sensor rates)", positive),
     ParamSpec("diagnostics_period_s", 0.2, "wall time between /diagnostics messages", positive),
     REAL_TIME_PRIORITY,
+    CPU_AFFINITY,
 ]
 
 TUNNEL_PARAMS = [
@@ -245,6 +274,7 @@ TUNNEL_PARAMS = [
     ParamSpec("lockstep", False, "publish the airspeed for every plant step"),
     ParamSpec("diagnostics_period_s", 0.2, "wall time between /diagnostics messages", positive),
     REAL_TIME_PRIORITY,
+    CPU_AFFINITY,
 ]
 
 NODE_PARAMS = {"plant": PLANT_PARAMS, "sensor": SENSOR_PARAMS, "controller": CONTROLLER_PARAMS,

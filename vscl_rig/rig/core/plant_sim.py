@@ -126,7 +126,7 @@ class PlantSimulator:
         if v.size != self.model.n_actuators:
             raise ModelError(f"actuator command has {v.size} voltages, the model has "
                              f"{self.model.n_actuators} actuators")
-        if not np.all(np.isfinite(v)):
+        if not np.isfinite(v).all():
             raise ModelError(f"actuator command {v.tolist()!r} is not finite")
         self.actuator_v = v
 
@@ -180,7 +180,7 @@ class PlantSimulator:
         u = np.concatenate([self.actuator_v, [force_n]])
         x_new = Ad @ x + Bd @ u
         tip = float(self._C[0] @ x_new)
-        if not np.all(np.isfinite(x_new)):
+        if not np.isfinite(x_new).all():
             self._diverge(f"non-finite state at t={self.time_ns * 1e-9:.6f} s")
         elif abs(tip) > self.divergence_limit_m:
             self._diverge(f"|tip displacement| {abs(tip):.3g} m > divergence_limit_m "

@@ -41,11 +41,11 @@ class SensorModel:
         """Voltages (n_sens,) for modal displacements q (n,)."""
         z = self._rng.standard_normal(self.n_sensors)
         y = self.sensor_output @ np.asarray(q, float) + self.noise_rms_v * z  # SPEC 7: Cs q + noise
-        clipped = np.clip(y, -self.adc_range_v, self.adc_range_v)
-        if np.any(clipped != y):
+        clipped = y.clip(-self.adc_range_v, self.adc_range_v)
+        if (clipped != y).any():
             self.clipped_samples += 1
         if self.adc_lsb_v > 0:
-            clipped = np.round(clipped / self.adc_lsb_v) * self.adc_lsb_v
+            clipped = (clipped / self.adc_lsb_v).round() * self.adc_lsb_v
         return clipped
 
 
