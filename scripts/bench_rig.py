@@ -119,6 +119,7 @@ def run_real_time(model_file: str, airspeed_m_s: float, duration_s: float, rate_
         elapsed = time.monotonic() - t0
         last = dict(watcher.status.get("plant", {}))
         controller = dict(watcher.status.get("controller", {}))
+        tunnel = dict(watcher.status.get("tunnel", {}))
     finally:
         watcher.close()
         codes = launcher.stop()
@@ -144,6 +145,8 @@ def run_real_time(model_file: str, airspeed_m_s: float, duration_s: float, rate_
         "steps": int(float(last["steps"])),
         "cpu_percent": {n: 100.0 * (cpu1[n] - cpu0[n]) / elapsed for n in cpu0},
         "stale_events": int(float(last["stale_events"])),
+        "tripped": tunnel.get("tripped") == "true", "max_abs_tip_m": float(last["max_abs_tip_m"]),
+        "max_abs_command_v": float(controller.get("max_abs_command_v", "nan")),
         "controller_samples": int(float(controller.get("samples", "0"))),
         "exit_codes": codes,
     }
@@ -216,9 +219,11 @@ def main() -> int:
         print(f"real time {rt['rate_hz']:g} Hz over {rt['duration_s']:.1f} s simulated:")
         keys = ("achieved_rate_hz", "rate_error_percent", "drift_ms", "max_lag_ms", "jitter_p50_us",
                 "jitter_p99_us", "jitter_max_us", "overruns", "longest_gap_ms", "latency_p50_ms",
-                "latency_p99_ms", "latency_max_ms", "late_commands", "steps")
+                "latency_p99_ms", "latency_max_ms", "late_commands", "steps", "max_abs_tip_m",
+                "max_abs_command_v")
         for key in keys:
             print(f"  {key:22s} {rt[key]:.4g}")
+        print(f"  {'tripped':22s} {rt['tripped']}")
         for node, cpu in rt["cpu_percent"].items():
             print(f"  cpu {node:18s} {cpu:.1f} %")
         print(f"lockstep: {ls['sim_time_s']:.2f} s simulated in {ls['wall_time_s']:.2f} s wall = "

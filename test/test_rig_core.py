@@ -418,3 +418,17 @@ def test_frozen_k_plant_reproduces_pk_eigenvalue(tmp_path):
     for _ in range(100):
         sim.step()
     assert np.all(np.isfinite(sim.x)) and sim.x.size == 2 * model.n_modes
+
+
+def test_launcher_cpu_layout_and_parameter_quoting():
+    from vscl_rig.rig.launcher import auto_cpu_layout, format_param
+
+    assert auto_cpu_layout([0]) == {} and auto_cpu_layout([0, 1, 2, 3]) == {}
+    layout = auto_cpu_layout([2, 5])
+    assert layout["plant"] == layout["tunnel"] == 2 and layout["sensor"] == layout["controller"] == 5
+    # strings ROS would read as numbers or booleans are quoted on the command line
+    assert format_param("0") == "'0'" and format_param("true") == "'true'"
+    assert format_param("/tmp/m.npz") == "/tmp/m.npz" and format_param(0.5) == "0.5" and format_param(True) == "true"
+    assert P.parse_cpu_list("0,2-3") == {0, 2, 3} and P.parse_cpu_list("") == set()
+    with pytest.raises(ValueError):
+        P.parse_cpu_list("a")

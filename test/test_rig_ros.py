@@ -353,7 +353,9 @@ def test_invalid_parameters_rejected_at_startup(rig_model, domain, tmp_path):
     cases = [("plant", ["-p", f"model_file:={path}", "-p", "rate_hz:=-5.0"], "plant.rate_hz=-5.0: must be > 0"),
              ("sensor", ["-p", "model_file:=/nonexistent.npz"], "does not exist"),
              ("controller", ["-p", f"model_file:={path}", "-p", "enabled:=maybe"], "controller.enabled='maybe'"),
-             ("tunnel", ["-p", "trip_amplitude_m:=0.0"], "tunnel.trip_amplitude_m=0.0: must be > 0")]
+             ("tunnel", ["-p", "trip_amplitude_m:=0.0"], "tunnel.trip_amplitude_m=0.0: must be > 0"),
+             ("tunnel", ["-p", "cpu_affinity:=3-1"], "tunnel.cpu_affinity='3-1': must be a CPU list"),
+             ("tunnel", ["-p", "real_time_priority:=120"], "tunnel.real_time_priority=120")]
     for node, args, message in cases:
         proc = subprocess.run(node_command(node) + ["--ros-args", *args], capture_output=True, text=True,
                               timeout=60)

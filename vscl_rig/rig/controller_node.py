@@ -55,6 +55,7 @@ class ControllerNode(RigNode):
         self.pending: deque[tuple[int, np.ndarray]] = deque()
         self.last_stamp_ns = -1
         self.samples = 0
+        self.skipped_commands = 0
         self.last_command = np.zeros(self.model.n_actuators)
         self.watchdog_active = False
         self.max_abs_command_v = 0.0
@@ -93,7 +94,8 @@ class ControllerNode(RigNode):
             return
         self.watchdog.feed(time.perf_counter())
         self.pending.append((t_ns, y))
-        self._process_pending()
+        if self.params["lockstep"]:
+            self._process_pending()  # (real time: after the poll, the whole backlog at once)
 
     def _airspeed_at(self, t_ns: int) -> float | None:
         """Airspeed of the latest message stamped <= t (lockstep) or the latest one (real time)."""
@@ -107,6 +109,10 @@ class ControllerNode(RigNode):
         return None
 
     def _process_pending(self) -> None:
+        """Run the law on the pending samples in order. In real time a backlog (after a stall) is
+        run through the observer and only the newest command is published: the others would all
+        arrive late, and the catch-up takes a few hundred microseconds instead of tens of ms."""
+        lockstep = self.params["lockstep"]
         while self.pending:
             t_ns, y = self.pending[0]
             if self.params["lockstep"] and (not self.airspeeds or self.airspeeds[-1][0] < t_ns):
@@ -117,7 +123,10 @@ class ControllerNode(RigNode):
                 u = np.zeros(self.law.n_actuators)
             else:
                 u = self.law.command_after(t_ns, y, airspeed, self.period_ns, self.params["enabled"])
-            self._publish(t_ns, u)
+            if lockstep or not self.pending:
+                self._publish(t_ns, u)
+            else:
+                self.skipped_commands += 1
             self.last_stamp_ns = t_ns
             self.samples += 1
 
@@ -130,7 +139,10 @@ class ControllerNode(RigNode):
     def run(self) -> None:
         next_diag = last = time.perf_counter()
         while rclpy.ok():
-            self.spin_some(0.01)
+            self.poll_hot(0.01)
+            if self.pending and not self.params["lockstep"]:
+                self._process_pending()
+            self.spin_slow()  # parameters: after the command is out
             now = time.perf_counter()
             if now - last > _STALL_S:  # this process was stalled: not the sensor's silence
                 self.watchdog.excuse(now - last)
@@ -156,7 +168,8 @@ class ControllerNode(RigNode):
                     "max_abs_unsaturated_v": self.law.max_abs_unsaturated_v,
                     "voltage_limit_v": self.law.voltage_limit_v, "command_v": self.last_command.tolist(),
                     "max_abs_command_v": self.max_abs_command_v,
-                    "observer_resets": self.law.resets, "pending": len(self.pending)},
+                    "observer_resets": self.law.resets, "pending": len(self.pending),
+                    "backlog_commands_skipped": self.skipped_commands},
                     max(self.last_stamp_ns, 0))
 
 
