@@ -454,7 +454,9 @@ def test_up_records_a_bag_with_every_lockstep_step(rig_model, domain, tmp_path):
     for topic in data_topics:  # every step on every data topic, from the very first one
         got = sorted(stamps[topic])
         assert got[0] == 0, (topic, got[:3])
-        assert got == list(range(0, n_steps * dt_ns + 1, dt_ns))[: len(got)] and len(got) >= n_steps, topic
+        # contiguous from step 0; at the end, the answers to the last two states may still be in flight
+        # when the graph stops (lockstep overlaps two steps: the plant needs the answer to t_(k-1) only)
+        assert got == list(range(0, n_steps * dt_ns + 1, dt_ns))[: len(got)] and len(got) >= n_steps - 1, topic
     stamps = sorted(stamps["/plant/state"])
     assert stamps[-1] // dt_ns >= result["steps"] - 1
     assert counts.get("/rig/config") == 1
