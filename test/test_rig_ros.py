@@ -474,7 +474,8 @@ def test_tunnel_trip_latches_and_resets_by_topic_and_service(domain, tmp_path):
     trip_m, safe_m_s, start_m_s = 0.01, 100.0, 150.0
     tunnel = subprocess.Popen(node_command("tunnel") + [
         "--ros-args", "-p", f"initial_airspeed_m_s:={start_m_s}", "-p", f"trip_amplitude_m:={trip_m}",
-        "-p", f"safe_airspeed_m_s:={safe_m_s}", "-p", "trip_ramp_rate_m_s2:=1000.0", "-p", "lockstep:=true"],
+        "-p", f"safe_airspeed_m_s:={safe_m_s}", "-p", "trip_ramp_rate_m_s2:=1000.0", "-p", "lockstep:=true",
+        "-p", "start_min_subscribers:=1"],  # this test's probe is the only subscriber
         stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
     probe = Probe(domain, ["/diagnostics", "/tunnel/airspeed"])
     try:

@@ -14,6 +14,8 @@
     airspeed_quantum_m_s: 0.01
     # process sample t only once the airspeed at t is known
     lockstep: false
+    # answer the first sample only once /controller/actuator_voltage has this many subscribers (the plant; +1 per recorder that must not miss the start)
+    start_min_subscribers: 1
     # the sensor's sample rate, Hz: each command is predicted one sample interval ahead (`vscl-rig up` sets it from the plant and sensor rates)
     sample_rate_hz: 1000.0
     # wall time between /diagnostics messages

@@ -22,6 +22,8 @@
     amplitude_window_s: 0.1
     # publish the airspeed for every plant step
     lockstep: false
+    # publish the airspeed only once /tunnel/airspeed has this many subscribers (plant, controller; +1 per recorder that must not miss the start)
+    start_min_subscribers: 2
     # wall time between /diagnostics messages
     diagnostics_period_s: 0.2
     # SCHED_FIFO priority of the node's thread (1-99; 0 = normal scheduling; needs CAP_SYS_NICE, else a warning)

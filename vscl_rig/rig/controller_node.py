@@ -89,6 +89,8 @@ class ControllerNode(RigNode):
             return
         if t_ns < self.last_stamp_ns or any(t == t_ns for t, _ in self.pending):
             return
+        if not self.samples and self.pub.get_subscription_count() < self.params["start_min_subscribers"]:
+            return  # not every subscriber matched yet: the plant re-sends its first state (lockstep)
         if y.size != self.law.n_sensors or not np.isfinite(y).all():
             self.get_logger().warning(f"sensor sample {y.tolist()!r} ignored", throttle_duration_sec=1.0)
             return

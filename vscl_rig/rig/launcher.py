@@ -239,8 +239,8 @@ class RigLauncher:
             cpus = auto_cpu_layout(sorted(os.sched_getaffinity(0))).get(name)
             if cpus is not None:
                 params["cpu_affinity"] = str(cpus)
-        if name in ("plant", "sensor") and self.recorder:
-            params["start_min_subscribers"] = 2  # one rig subscriber (sensor/tunnel, controller) + the recorder
+        if self.recorder and name in NODES:  # the rig's own subscribers + the recorder
+            params["start_min_subscribers"] = {"plant": 2, "sensor": 2, "controller": 2, "tunnel": 3}[name]
         if name == "sensor" and o.lockstep:
             params["sample_rate_hz"] = 0.0
         if name == "controller":

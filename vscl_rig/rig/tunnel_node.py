@@ -55,6 +55,8 @@ class TunnelNode(RigNode):
         except WireError as exc:
             self.get_logger().warning(f"tip displacement ignored: {exc}", throttle_duration_sec=1.0)
             return
+        if self.last_tip_ns is None and not self._subscribers_ok():
+            return  # not every subscriber matched yet: the plant re-sends its first step (lockstep)
         if self.last_tip_ns is not None and t_ns <= self.last_tip_ns:
             if t_ns == self.last_tip_ns and self.params["lockstep"] and self._last_bytes is not None:
                 self.pub.publish(self._last_bytes)  # a re-sent step (start-up): re-send the same airspeed
@@ -68,6 +70,9 @@ class TunnelNode(RigNode):
             self.next_pub_ns = t_ns + self.period_ns
             self._publish(t_ns, airspeed)
         self._log_message()
+
+    def _subscribers_ok(self) -> bool:
+        return self.pub.get_subscription_count() >= self.params["start_min_subscribers"]
 
     def _on_setpoint(self, msg) -> None:
         self.logic.command_setpoint(float(msg.data))
@@ -111,7 +116,7 @@ class TunnelNode(RigNode):
         while rclpy.ok():
             self.spin_some(0.02)
             now = time.perf_counter()
-            if self.last_tip_ns is None and now >= next_initial:  # let the plant start
+            if self.last_tip_ns is None and now >= next_initial and self._subscribers_ok():  # let the plant start
                 next_initial = now + 0.1
                 self._publish(0, self.logic.airspeed_m_s)
             if now >= next_diag:

@@ -247,6 +247,8 @@ CONTROLLER_PARAMS = [
     ParamSpec("airspeed_quantum_m_s", 0.01, "airspeed resolution of the cached observer "
               "discretisations (0 = exact)", non_negative),
     ParamSpec("lockstep", False, "process sample t only once the airspeed at t is known"),
+    ParamSpec("start_min_subscribers", 1, "answer the first sample only once /controller/actuator_voltage has "
+              "this many subscribers (the plant; +1 per recorder that must not miss the start)", non_negative),
     ParamSpec("sample_rate_hz", 1000.0, "the sensor's sample rate, Hz: each command is predicted one "
               "sample interval ahead (`vscl-rig up` sets it from the plant and sensor rates)", positive),
     ParamSpec("diagnostics_period_s", 0.2, "wall time between /diagnostics messages", positive),
@@ -272,6 +274,8 @@ TUNNEL_PARAMS = [
               "lockstep publishes every step)", positive),
     ParamSpec("amplitude_window_s", 0.1, "window of the reported tip amplitude (max |w|), s", positive),
     ParamSpec("lockstep", False, "publish the airspeed for every plant step"),
+    ParamSpec("start_min_subscribers", 2, "publish the airspeed only once /tunnel/airspeed has this many "
+              "subscribers (plant, controller; +1 per recorder that must not miss the start)", non_negative),
     ParamSpec("diagnostics_period_s", 0.2, "wall time between /diagnostics messages", positive),
     REAL_TIME_PRIORITY,
     CPU_AFFINITY,
