@@ -68,6 +68,7 @@ class PlantNode(RigNode):
         self.stats = TimingStats()
         self._pub_wall_ns = np.zeros(_LATENCY_RING, dtype=np.int64)
         self._pub_step = np.full(_LATENCY_RING, -1, dtype=np.int64)
+        self._answered_step = -1
         self.airspeeds = StampedInputs()
         self.first_airspeed = False
         self.waiting_for = ""
@@ -111,12 +112,17 @@ class PlantNode(RigNode):
                                       throttle_duration_sec=1.0)
             return
         self.command.update(volts, now_ns * 1e-9, stamp_ns)
-        if self.sim.dt_ns:
-            step = stamp_ns // self.sim.dt_ns
-            slot = step % _LATENCY_RING
-            if self._pub_step[slot] == step:
+        # sensor-to-actuator latency of every state published up to this command's stamp that had no
+        # answer yet: a sample the controller skipped (a backlog after a stall) counts until the first
+        # command at least as new, so the statistics cannot look better by skipping
+        step = stamp_ns // self.sim.dt_ns
+        first = max(self._answered_step + 1, step - _LATENCY_RING + 1)
+        for k in range(first, step + 1):
+            slot = k % _LATENCY_RING
+            if self._pub_step[slot] == k:
                 self.stats.record_latency(now_ns - int(self._pub_wall_ns[slot]))
                 self._pub_step[slot] = -1  # count each step once
+        self._answered_step = max(self._answered_step, step)
 
     def _on_airspeed(self, data: bytes) -> None:
         try:
