@@ -98,7 +98,7 @@ def write_hold_profile(path: Path, airspeed_m_s: float, duration_s: float) -> Pa
 
 
 def run_real_time(model_file: str, airspeed_m_s: float, duration_s: float, rate_hz: float, work: Path,
-                  priority: int = 0, affinity: str = "auto") -> dict:
+                  priority: int | None = None, affinity: str = "auto") -> dict:
     profile = write_hold_profile(work / "rt.yaml", airspeed_m_s, duration_s + 3600.0)
     launcher = RigLauncher(LaunchOptions(model_file=model_file, profile_file=str(profile), quiet=True,
                                          log_dir=str(work / "rt_logs"),
@@ -132,7 +132,7 @@ def run_real_time(model_file: str, airspeed_m_s: float, duration_s: float, rate_
     offset = sim - wall
     slope = np.polyfit(wall, sim, 1)[0]
     return {
-        "rate_hz": rate_hz, "duration_s": float(sim[-1] - sim[0]), "real_time_priority": priority,
+        "rate_hz": rate_hz, "duration_s": float(sim[-1] - sim[0]), "real_time_priority": launcher.real_time_priority,
         "achieved_rate_hz": slope * rate_hz,
         "rate_error_percent": 100.0 * (slope - 1.0),
         "drift_ms": 1e3 * float(np.median(offset[-fifth:]) - np.median(offset[:fifth])),
@@ -153,7 +153,7 @@ def run_real_time(model_file: str, airspeed_m_s: float, duration_s: float, rate_
 
 
 def run_lockstep(model_file: str, airspeed_m_s: float, sim_s: float, rate_hz: float, work: Path,
-                 priority: int = 0, affinity: str = "auto") -> dict:
+                 priority: int | None = None, affinity: str = "auto") -> dict:
     profile = write_hold_profile(work / "ls.yaml", airspeed_m_s, sim_s)
     launcher = RigLauncher(LaunchOptions(model_file=model_file, profile_file=str(profile), lockstep=True,
                                          quiet=True, log_dir=str(work / "ls_logs"),
@@ -186,8 +186,9 @@ def main() -> int:
     parser.add_argument("--lockstep-sim-s", type=float, default=10.0, help="lockstep run, simulated s")
     parser.add_argument("--rate-hz", type=float, default=1000.0)
     parser.add_argument("--airspeed-fraction", type=float, default=0.9, help="x the flutter speed")
-    parser.add_argument("--priority", type=int, default=0,
-                        help="real_time_priority of every node (SCHED_FIFO; 0 = normal scheduling)")
+    parser.add_argument("--priority", default="auto",
+                        help="real_time_priority of every node (SCHED_FIFO; 0 = normal scheduling; auto: as "
+                             "`vscl-rig up`, 20 in real time where permitted, 0 in lockstep)")
     parser.add_argument("--cpu-affinity", choices=("auto", "off"), default="auto",
                         help="as `vscl-rig up --cpu-affinity` (auto pins the nodes on 2-3 CPUs)")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
@@ -205,6 +206,7 @@ def main() -> int:
         save_plant_model(build_plant_model(REPO / "config" / "plates" / "bkwd1.yaml"), model_file)
     model = load_plant_model(model_file)
     airspeed = args.airspeed_fraction * (model.flutter_speed_m_s or model.airspeed_range_m_s[1])
+    args.priority = None if args.priority == "auto" else int(args.priority)
     rt = run_real_time(model_file, airspeed, args.duration, args.rate_hz, work, args.priority, args.cpu_affinity)
     ls = run_lockstep(model_file, airspeed, args.lockstep_sim_s, args.rate_hz, work, args.priority,
                       args.cpu_affinity)
@@ -214,8 +216,10 @@ def main() -> int:
     if args.json:
         print(json.dumps(result, indent=1))
     else:
+        priority = "auto" if args.priority is None else args.priority
         print(f"model {model.plate_name}, airspeed {airspeed:.1f} m/s, load average {os.getloadavg()}, "
-              f"real_time_priority {args.priority}, cpu_affinity {args.cpu_affinity}")
+              f"real_time_priority {priority} (real-time run: {rt['real_time_priority']}), "
+              f"cpu_affinity {args.cpu_affinity}")
         print(f"real time {rt['rate_hz']:g} Hz over {rt['duration_s']:.1f} s simulated:")
         keys = ("achieved_rate_hz", "rate_error_percent", "drift_ms", "max_lag_ms", "jitter_p50_us",
                 "jitter_p99_us", "jitter_max_us", "overruns", "longest_gap_ms", "latency_p50_ms",

@@ -42,15 +42,17 @@ def _model_file(args) -> str:
     return str(target)
 
 
-def _priority(text: str) -> int:
+def _priority(text: str) -> int | None:
     import argparse
 
+    if text == "auto":
+        return None
     try:
         value = int(text)
     except ValueError:
         value = -1
     if not 0 <= value <= 99:
-        raise argparse.ArgumentTypeError(f"{text!r}: an integer 0-99")
+        raise argparse.ArgumentTypeError(f"{text!r}: 'auto' or an integer 0-99")
     return value
 
 
@@ -96,8 +98,9 @@ def add_parser(subparsers) -> None:
     p.add_argument("--timeout", type=float, metavar="S", help="wall-clock limit of the run, s")
     p.add_argument("--cpu-affinity", choices=("auto", "off"), default="auto",
                    help="auto: on 2-3 CPUs pin plant+tunnel to one and sensor+controller to another (default)")
-    p.add_argument("--real-time-priority", type=_priority, default=0, metavar="N",
-                   help="run every node's thread under SCHED_FIFO priority N (1-99; needs CAP_SYS_NICE)")
+    p.add_argument("--real-time-priority", type=_priority, default=None, metavar="N|auto",
+                   help="SCHED_FIFO priority of every node's threads (0 = normal scheduling); auto (default): "
+                        "20 in real time where permitted (root/CAP_SYS_NICE), 0 in lockstep")
     p.add_argument("--log-dir", metavar="DIR", help="directory for the nodes' logs (default: a temp dir)")
     p.add_argument("--json", action="store_true", help="print the result as one JSON object at the end")
     p.add_argument("--quiet", action="store_true", help="no progress on stderr")

@@ -52,6 +52,29 @@ def config_dir() -> Path:
     raise InputError(f"cannot find the vscl_rig config directory (looked in {[str(c) for c in candidates]})")
 
 
+AUTO_REAL_TIME_PRIORITY = 20
+
+
+def fifo_permitted() -> bool:
+    """Whether this process may use SCHED_FIFO (root, CAP_SYS_NICE or an RLIMIT_RTPRIO): tried on a
+    short-lived thread, which then ends (nothing of this process changes)."""
+    import threading
+
+    result = []
+
+    def probe():
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(1))
+            result.append(True)
+        except (OSError, AttributeError):
+            result.append(False)
+
+    thread = threading.Thread(target=probe, name="fifo-probe")
+    thread.start()
+    thread.join()
+    return bool(result and result[0])
+
+
 def auto_cpu_layout(cpus: list[int]) -> dict[str, int]:
     """Where ``cpu_affinity: auto`` puts the nodes: {node: cpu}, empty when it does not pin.
 
@@ -127,8 +150,10 @@ class LaunchOptions:
         ``{node: {param: value}}`` given to the nodes as ``-p node:param:=value``.
     timeout_s : float or None
         Wall-clock limit of the run.
-    real_time_priority : int
-        SCHED_FIFO priority of every node's thread (0: normal scheduling).
+    real_time_priority : int or None
+        SCHED_FIFO priority of every node's thread (0: normal scheduling). None ("auto"): 20 for a
+        real-time run where this host permits it (:func:`fifo_permitted`), 0 in lockstep (its result
+        does not depend on timing, and at full speed it would take the CPUs from everything else).
     cpu_affinity : str
         "auto": on a host with 2 or 3 usable CPUs pin the plant and the tunnel to one and the sensor
         and the controller to another (:func:`auto_cpu_layout`); "off": let the kernel place them.
@@ -145,7 +170,7 @@ class LaunchOptions:
     timeout_s: float | None = None
     log_dir: str | None = None
     quiet: bool = False
-    real_time_priority: int = 0
+    real_time_priority: int | None = None
     cpu_affinity: str = "auto"
 
 
@@ -220,6 +245,10 @@ class RigLauncher:
                 raise InputError(f"--record {options.record_bag!r}: the recorder node "
                                  "(vscl_rig.rig.recorder_node) is not installed")
         self.config = config_dir()
+        if options.real_time_priority is None:
+            self.real_time_priority = 0 if options.lockstep or not fifo_permitted() else AUTO_REAL_TIME_PRIORITY
+        else:
+            self.real_time_priority = int(options.real_time_priority)
         self.log_dir = Path(options.log_dir or tempfile.mkdtemp(prefix="vscl_rig_up_"))
         self.log_dir.mkdir(parents=True, exist_ok=True)
         self.processes: dict[str, subprocess.Popen] = {}
@@ -233,8 +262,8 @@ class RigLauncher:
             params["model_file"] = self.model_file
         if name in NODES and o.lockstep:
             params["lockstep"] = True
-        if name in NODES and o.real_time_priority:
-            params["real_time_priority"] = int(o.real_time_priority)
+        if name in NODES and self.real_time_priority:
+            params["real_time_priority"] = self.real_time_priority
         if name in NODES and o.cpu_affinity == "auto":
             cpus = auto_cpu_layout(sorted(os.sched_getaffinity(0))).get(name)
             if cpus is not None:
@@ -414,7 +443,7 @@ class RigLauncher:
             "overruns": int(overruns) if overruns is not None else None,
             "sim_time_s": _float(p, "sim_time_s"),
             "wall_time_s": wall_s,
-            "lockstep": self.options.lockstep,
+            "lockstep": self.options.lockstep, "real_time_priority": self.real_time_priority,
             "diverged": p.get("diverged") == "true",
             "stale_command_events": int(_float(p, "stale_events") or 0),
             "airspeed_clamped_count": int(_float(p, "airspeed_clamped_count") or 0),
