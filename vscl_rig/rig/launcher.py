@@ -385,11 +385,24 @@ class RigLauncher:
         t_start = time.monotonic()
         tty = sys.stderr.isatty()
         last_progress = 0.0
+        # Ctrl-C / SIGTERM set a flag instead of raising: a KeyboardInterrupt raised inside an rclpy
+        # call (a take in the monitor's executor) surfaces as a RuntimeError from pybind11 instead
+        interrupted: list[int] = []
+        previous = {}
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            try:
+                previous[sig] = signal.signal(sig, lambda signum, _frame: interrupted.append(signum))
+            except ValueError:  # not the main thread: keep the default behaviour
+                pass
         try:
             self.start()
             complete_at = None
             while True:
+                if interrupted:
+                    raise KeyboardInterrupt
                 monitor.spin(0.1)
+                if interrupted:
+                    raise KeyboardInterrupt
                 died = self.dead_nodes()
                 if died:
                     code, reason = EXIT_NODE_DIED, "node_died"
@@ -415,6 +428,8 @@ class RigLauncher:
             exit_codes = self.stop()
             result = self._result(monitor, reason, exit_codes, time.monotonic() - t_start)
             monitor.close()
+            for sig, handler in previous.items():
+                signal.signal(sig, handler)
         if not o.quiet:
             if tty:
                 print(file=sys.stderr)
