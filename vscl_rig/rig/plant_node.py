@@ -184,7 +184,7 @@ class PlantNode(RigNode):
         t_max = self.sim.time_ns - self.sim.dt_ns
         volts, self.command_stale = self.command.value(None if now_ns is None else now_ns * 1e-9, t_max)
         if self.command_absent:
-            volts, self.command_stale = self.command._zero, True
+            volts, self.command_stale = self.command.zero_v, True
         applied = self.command.applied_stamp_ns
         if t_max >= 0 and not self.command_stale and (applied is None or applied < t_max):
             self.stats.late_commands += 1  # the answer to the sample at t_(k-1) is not in yet

@@ -254,6 +254,7 @@ class HeldCommand:
     def __init__(self, n_actuators: int, timeout_s: float):
         self.timeout_s = float(timeout_s)
         self._zero = np.zeros(n_actuators)
+        self._zero.flags.writeable = False
         self._value = self._zero
         self._inputs = StampedInputs()
         self._received_s: float | None = None
@@ -272,6 +273,11 @@ class HeldCommand:
     def latest_v(self) -> np.ndarray:
         """The last received voltages, whether stale or not."""
         return self._value
+
+    @property
+    def zero_v(self) -> np.ndarray:
+        """Zero volts on every actuator (read only: shared)."""
+        return self._zero
 
     def excuse(self, stall_s: float) -> None:
         """The plant itself was stalled for ``stall_s`` (a machine pause stops every process): the
