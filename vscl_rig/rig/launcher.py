@@ -285,22 +285,23 @@ class RigLauncher:
         params.update(o.overrides.get(name, {}))
         return params
 
+    def param_value(self, node: str, key: str) -> float:
+        """A node parameter as the node will get it: override, else its params file, else the default."""
+        over = self.options.overrides.get(node, {})
+        if key in over:
+            return float(over[key])
+        params_file = self.config / "nodes" / f"{node}.yaml"
+        if params_file.is_file():
+            data = yaml.safe_load(params_file.read_text()) or {}
+            for entry in data.values():
+                if isinstance(entry, dict) and key in entry.get("ros__parameters", {}):
+                    return float(entry["ros__parameters"][key])
+        return float(next(s.default for s in NODE_PARAMS[node] if s.name == key))
+
     def sample_rate_hz(self) -> float:
         """The sensor's sample rate: its ``sample_rate_hz``, or the plant's step rate when that is 0."""
-        def value(node: str, key: str) -> float:
-            over = self.options.overrides.get(node, {})
-            if key in over:
-                return float(over[key])
-            params_file = self.config / "nodes" / f"{node}.yaml"
-            if params_file.is_file():
-                data = yaml.safe_load(params_file.read_text()) or {}
-                for entry in data.values():
-                    if isinstance(entry, dict) and key in entry.get("ros__parameters", {}):
-                        return float(entry["ros__parameters"][key])
-            return float(next(s.default for s in NODE_PARAMS[node] if s.name == key))
-
-        sensor = 0.0 if self.options.lockstep else value("sensor", "sample_rate_hz")
-        return sensor if sensor > 0 else value("plant", "rate_hz")
+        sensor = 0.0 if self.options.lockstep else self.param_value("sensor", "sample_rate_hz")
+        return sensor if sensor > 0 else self.param_value("plant", "rate_hz")
 
     def command(self, name: str) -> list[str]:
         exe = self.recorder if name == "recorder" else node_command(name)
@@ -314,6 +315,11 @@ class RigLauncher:
 
     # ------------------------------------------------------------------ processes
     def start(self) -> None:
+        plant_hz = self.param_value("plant", "rate_hz")
+        if not self.options.quiet and abs(self.sample_rate_hz() - plant_hz) > 1e-9 * plant_hz:
+            print(f"[vscl-rig up] note: the sensor samples at {self.sample_rate_hz():g} Hz, the plant steps at "
+                  f"{plant_hz:g} Hz: a command applies one plant step after its sample, while the controller's "
+                  "observer assumes one sample interval (a small model mismatch)", file=sys.stderr, flush=True)
         names = list(NODES) + (["recorder"] if self.recorder else [])
         if self.recorder:
             names = ["recorder"] + list(NODES)  # the recorder first: it must not miss the start
