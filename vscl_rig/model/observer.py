@@ -100,6 +100,25 @@ class ObserverController:
         Ad, Bd = self._observer_step(airspeed_m_s, dt_ns)
         return Ad @ x_hat + Bd @ np.concatenate([u, y])
 
+    def _advance_to(self, t_ns: int) -> bool:
+        """Propagate the estimate exactly from the last sample to ``t_ns`` with the inputs held
+        since (reusing the last prediction when it was made for this interval); a gap longer than
+        ``reset_gap_ns`` resets instead. True if the estimate advanced."""
+        if self._t_prev_ns is None:
+            return False
+        dt_ns = t_ns - self._t_prev_ns
+        if dt_ns > self.reset_gap_ns:
+            self.resets += 1
+            self.reset()
+            return False
+        if dt_ns <= 0:
+            return False
+        if self._predicted is not None and self._predicted[0] == dt_ns:
+            self.x_hat = self._predicted[1]  # the prediction of the last sample, same inputs
+        else:
+            self.x_hat = self._propagate(self.x_hat, self._v_prev, dt_ns, self._u_prev, self._y_prev)
+        return True
+
     def _saturate(self, u_raw: np.ndarray, enabled: bool) -> np.ndarray:
         self.max_abs_unsaturated_v = max(self.max_abs_unsaturated_v, float(np.abs(u_raw).max()))
         u = u_raw.clip(-self.voltage_limit_v, self.voltage_limit_v)
@@ -129,13 +148,7 @@ class ObserverController:
         """Process the sensor sample at ``t_ns``; return the saturated command (n_act,) in V for the
         interval starting at ``t_ns`` (``airspeed_m_s`` is the airspeed over that interval)."""
         y = self._checked(y_v)
-        if self._t_prev_ns is not None:
-            dt_ns = t_ns - self._t_prev_ns
-            if dt_ns > self.reset_gap_ns:
-                self.resets += 1
-                self.reset()
-            elif dt_ns > 0:
-                self.x_hat = self._propagate(self.x_hat, self._v_prev, dt_ns, self._u_prev, self._y_prev)
+        self._advance_to(t_ns)
         u = self._saturate(-self.gain(airspeed_m_s) @ self.x_hat, enabled)  # SPEC 6: u = -K x_hat (r = 0)
         self._t_prev_ns, self._u_prev, self._y_prev, self._v_prev = t_ns, u, y, airspeed_m_s
         return u
@@ -153,23 +166,13 @@ class ObserverController:
         period_ns = int(period_ns)
         if period_ns <= 0:
             raise ModelError(f"period_ns={period_ns}: must be > 0")
-        if self._t_prev_ns is not None:
-            dt_ns = t_ns - self._t_prev_ns
-            if dt_ns > self.reset_gap_ns:
-                self.resets += 1
-                self.reset()
-            elif dt_ns > 0:
-                if self._predicted is not None and self._predicted[0] == dt_ns:
-                    self.x_hat = self._predicted[1]  # the prediction of the last sample, same inputs
-                else:
-                    self.x_hat = self._propagate(self.x_hat, self._v_prev, dt_ns, self._u_prev, self._y_prev)
-                self._u_prev, self._v_prev = self._u_next, self._v_next  # what the plant applies from t on
+        if self._advance_to(t_ns):
+            self._u_prev, self._v_prev = self._u_next, self._v_next  # what the plant applies from t on
         if self._t_prev_ns is None:  # first sample: 0 V, at the airspeed of now, until our first command
             self._u_prev, self._v_prev = np.zeros(self.n_actuators), airspeed_m_s
         x_next = self._propagate(self.x_hat, self._v_prev, period_ns, self._u_prev, y)
-        resets = self.resets
+        self._predicted = (period_ns, x_next)  # dropped by a reset inside _saturate
         u = self._saturate(-self.gain(airspeed_m_s) @ x_next, enabled)
-        self._predicted = None if self.resets != resets else (period_ns, x_next)
         self._t_prev_ns, self._y_prev = t_ns, y
         self._u_next, self._v_next = u, airspeed_m_s
         return u
