@@ -255,24 +255,20 @@ class HeldCommand:
         self.timeout_s = float(timeout_s)
         self._zero = np.zeros(n_actuators)
         self._zero.flags.writeable = False
-        self._value = self._zero
         self._inputs = StampedInputs()
         self._received_s: float | None = None
-        self.stamp_ns: int | None = None
         self.stale_events = 0
         self.applied_stamp_ns: int | None = None
         self._was_stale = True
 
     def update(self, voltages_v: np.ndarray, now_s: float, stamp_ns: int = 0) -> None:
-        self._value = np.asarray(voltages_v, float).reshape(-1)
         self._received_s = now_s
-        self.stamp_ns = stamp_ns if self.stamp_ns is None else max(self.stamp_ns, stamp_ns)
-        self._inputs.add(stamp_ns, self._value)
+        self._inputs.add(stamp_ns, np.asarray(voltages_v, float).reshape(-1))
 
     @property
-    def latest_v(self) -> np.ndarray:
-        """The last received voltages, whether stale or not."""
-        return self._value
+    def stamp_ns(self) -> int | None:
+        """The newest stamp received (None before the first command)."""
+        return self._inputs.newest_stamp_ns
 
     @property
     def zero_v(self) -> np.ndarray:
