@@ -25,7 +25,7 @@ from vscl_rig.rig import topics
 from vscl_rig.rig.core.controller_law import Watchdog
 from vscl_rig.rig.core.params import CONTROLLER_PARAMS
 from vscl_rig.rig.node_common import OK, WARN, RigNode, run_node
-from vscl_rig.rig.wire import JointStateEncoder, WireError, decode_joint_state, decode_stamped_xyz
+from vscl_rig.rig.wire import JointStateEncoder, decode_joint_state, decode_stamped_xyz
 
 _STALL_S = 0.03  # a loop iteration this long (the poll waits 10 ms at most) means the process stalled
 
@@ -69,27 +69,24 @@ class ControllerNode(RigNode):
             self.get_logger().info(f"controller {'enabled' if value else 'disabled (open loop)'}")
 
     def _on_airspeed(self, data: bytes) -> None:
-        try:
-            stamp_ns, airspeed_m_s, _, _ = decode_stamped_xyz(data)
-        except WireError as exc:
-            self.get_logger().warning(f"airspeed ignored: {exc}", throttle_duration_sec=1.0)
+        decoded = self.decoded(decode_stamped_xyz, data, "airspeed")
+        if decoded is None:
             return
-        self.airspeeds.append((stamp_ns, airspeed_m_s))
+        self.airspeeds.append(decoded[:2])
         if self.params["lockstep"]:
             self._process_pending()
 
     def _on_sensor(self, data: bytes) -> None:
-        try:
-            t_ns, y, _ = decode_joint_state(data)
-        except WireError as exc:
-            self.get_logger().warning(f"sensor sample ignored: {exc}", throttle_duration_sec=1.0)
+        decoded = self.decoded(decode_joint_state, data, "sensor sample")
+        if decoded is None:
             return
+        t_ns, y, _ = decoded
         if t_ns == self.last_stamp_ns:
             self.pub.publish(self._last_bytes)  # a re-sent sample (start-up): re-send the same command
             return
         if t_ns < self.last_stamp_ns or any(t == t_ns for t, _ in self.pending):
             return
-        if not self.samples and self.pub.get_subscription_count() < self.params["start_min_subscribers"]:
+        if not self.samples and not self.subscribers_matched(self.pub):
             return  # not every subscriber matched yet: the plant re-sends its first state (lockstep)
         if y.size != self.law.n_sensors or not np.isfinite(y).all():
             self.get_logger().warning(f"sensor sample {y.tolist()!r} ignored", throttle_duration_sec=1.0)

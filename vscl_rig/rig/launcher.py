@@ -315,9 +315,9 @@ class RigLauncher:
 
     # ------------------------------------------------------------------ processes
     def start(self) -> None:
-        plant_hz = self.param_value("plant", "rate_hz")
-        if not self.options.quiet and abs(self.sample_rate_hz() - plant_hz) > 1e-9 * plant_hz:
-            print(f"[vscl-rig up] note: the sensor samples at {self.sample_rate_hz():g} Hz, the plant steps at "
+        plant_hz, sample_hz = self.param_value("plant", "rate_hz"), self.sample_rate_hz()
+        if not self.options.quiet and abs(sample_hz - plant_hz) > 1e-9 * plant_hz:
+            print(f"[vscl-rig up] note: the sensor samples at {sample_hz:g} Hz, the plant steps at "
                   f"{plant_hz:g} Hz: a command applies one plant step after its sample, while the controller's "
                   "observer assumes one sample interval (a small model mismatch)", file=sys.stderr, flush=True)
         names = list(NODES) + (["recorder"] if self.recorder else [])

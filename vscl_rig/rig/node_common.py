@@ -24,6 +24,7 @@ from rclpy.node import Node
 
 from vscl_rig.errors import ConfigError, VsclError
 from vscl_rig.rig.core.params import ParamSpec, check_runtime_change, parse_cpu_list, validate_params
+from vscl_rig.rig.wire import WireError
 
 NS_PER_S = 1_000_000_000
 
@@ -215,6 +216,20 @@ class RigNode(Node):
 
     def on_parameter_change(self, name: str, value: Any) -> None:
         """Apply an accepted run-time change (override in the node)."""
+
+    def subscribers_matched(self, *publishers) -> bool:
+        """Whether each publisher has ``start_min_subscribers`` subscribers (the start-up gate: a node
+        answers its first message only once every subscriber that must not miss it has matched)."""
+        need = self.params["start_min_subscribers"]
+        return all(pub.get_subscription_count() >= need for pub in publishers)
+
+    def decoded(self, decode: Callable, data: bytes, what: str):
+        """``decode(data)`` of a raw message, or None after a (throttled) warning naming ``what``."""
+        try:
+            return decode(data)
+        except WireError as exc:
+            self.get_logger().warning(f"{what} ignored: {exc}", throttle_duration_sec=1.0)
+            return None
 
     def spin_until(self, condition: Callable[[], bool], timeout_s: float, step_s: float = 0.01) -> bool:
         """Spin until ``condition()`` or the timeout; return the condition."""

@@ -42,7 +42,7 @@ from vscl_rig.rig.core.params import PLANT_PARAMS
 from vscl_rig.rig.core.plant_sim import HeldCommand, PlantSimulator, StampedInputs
 from vscl_rig.rig.core.timing import DeadlineClock, TimingStats
 from vscl_rig.rig.node_common import ERROR, OK, WARN, RigNode, run_node, set_stamp
-from vscl_rig.rig.wire import JointStateEncoder, StampedXyzEncoder, WireError, decode_joint_state, decode_stamped_xyz
+from vscl_rig.rig.wire import JointStateEncoder, StampedXyzEncoder, decode_joint_state, decode_stamped_xyz
 
 _LATENCY_RING = 4096
 _WAKE_GUARD_NS = 150_000  # stop waiting for messages this long before a deadline; sleep the rest
@@ -101,11 +101,10 @@ class PlantNode(RigNode):
     # ------------------------------------------------------------------ subscriptions
     def _on_command(self, data: bytes) -> None:
         now_ns = time.perf_counter_ns()
-        try:
-            stamp_ns, volts, _ = decode_joint_state(data)
-        except WireError as exc:
-            self.get_logger().warning(f"ignored actuator command: {exc}", throttle_duration_sec=1.0)
+        decoded = self.decoded(decode_joint_state, data, "actuator command")
+        if decoded is None:
             return
+        stamp_ns, volts, _ = decoded
         if volts.size != self.model.n_actuators or not np.isfinite(volts).all():
             self.get_logger().warning(f"ignored actuator command {volts.tolist()!r} (expected "
                                       f"{self.model.n_actuators} finite voltages)",
@@ -125,12 +124,10 @@ class PlantNode(RigNode):
         self._answered_step = max(self._answered_step, step)
 
     def _on_airspeed(self, data: bytes) -> None:
-        try:
-            stamp_ns, airspeed_m_s, _, _ = decode_stamped_xyz(data)
-        except WireError as exc:
-            self.get_logger().warning(f"ignored airspeed: {exc}", throttle_duration_sec=1.0)
+        decoded = self.decoded(decode_stamped_xyz, data, "airspeed")
+        if decoded is None:
             return
-        self.airspeeds.add(stamp_ns, airspeed_m_s)
+        self.airspeeds.add(decoded[0], decoded[1])
         self.first_airspeed = True
 
     def _on_tip_force(self, msg) -> None:
@@ -286,8 +283,7 @@ class PlantNode(RigNode):
 
     def _subscribers_ok(self) -> bool:
         # the state (sensor) and the tip displacement (tunnel) each have one rig subscriber, +1 per recorder
-        need = self.params["start_min_subscribers"]
-        return self.state_pub.get_subscription_count() >= need and self.tip_pub.get_subscription_count() >= need
+        return self.subscribers_matched(self.state_pub, self.tip_pub)
 
     def _lockstep_wait(self, t_need_ns: int, timeout_s: float, first: bool, diag: dict) -> bool:
         """Spin until a command and an airspeed stamped >= t_need_ns are in (or declared absent).

@@ -18,7 +18,7 @@ from vscl_rig.rig import topics
 from vscl_rig.rig.core.params import SENSOR_PARAMS
 from vscl_rig.rig.core.sensor_model import SampleClock, SensorModel
 from vscl_rig.rig.node_common import OK, WARN, RigNode, run_node
-from vscl_rig.rig.wire import JointStateEncoder, WireError, decode_joint_state
+from vscl_rig.rig.wire import JointStateEncoder, decode_joint_state
 
 
 class SensorNode(RigNode):
@@ -45,15 +45,14 @@ class SensorNode(RigNode):
         self.last_voltage = np.zeros(self.sensor.n_sensors)
 
     def _on_state(self, data: bytes) -> None:
-        try:
-            t_ns, q, _ = decode_joint_state(data)
-        except WireError as exc:
-            self.get_logger().warning(f"/plant/state sample ignored: {exc}", throttle_duration_sec=1.0)
+        decoded = self.decoded(decode_joint_state, data, "/plant/state sample")
+        if decoded is None:
             return
+        t_ns, q, _ = decoded
         if t_ns == self.last_stamp_ns and self.samples:
             self.pub.publish(self._last_bytes)  # a re-sent state (start-up): re-send the same sample
             return
-        if not self.samples and self.pub.get_subscription_count() < self.params["start_min_subscribers"]:
+        if not self.samples and not self.subscribers_matched(self.pub):
             return  # not every subscriber matched yet: the plant re-sends its first state (lockstep)
         if not self.clock.due(t_ns):
             return

@@ -21,7 +21,7 @@ from vscl_rig.rig import topics
 from vscl_rig.rig.core.params import TUNNEL_PARAMS
 from vscl_rig.rig.core.tunnel_logic import TunnelLogic, load_profile
 from vscl_rig.rig.node_common import ERROR, OK, RigNode, run_node
-from vscl_rig.rig.wire import StampedXyzEncoder, WireError, decode_stamped_xyz
+from vscl_rig.rig.wire import StampedXyzEncoder, decode_stamped_xyz
 
 
 class TunnelNode(RigNode):
@@ -50,12 +50,11 @@ class TunnelNode(RigNode):
 
     # ------------------------------------------------------------------ inputs
     def _on_tip(self, data: bytes) -> None:
-        try:
-            t_ns, _, _, tip_m = decode_stamped_xyz(data)
-        except WireError as exc:
-            self.get_logger().warning(f"tip displacement ignored: {exc}", throttle_duration_sec=1.0)
+        decoded = self.decoded(decode_stamped_xyz, data, "tip displacement")
+        if decoded is None:
             return
-        if self.last_tip_ns is None and not self._subscribers_ok():
+        t_ns, _, _, tip_m = decoded
+        if self.last_tip_ns is None and not self.subscribers_matched(self.pub):
             return  # not every subscriber matched yet: the plant re-sends its first step (lockstep)
         if self.last_tip_ns is not None and t_ns <= self.last_tip_ns:
             if t_ns == self.last_tip_ns and self.params["lockstep"] and self._last_bytes is not None:
@@ -70,9 +69,6 @@ class TunnelNode(RigNode):
             self.next_pub_ns = t_ns + self.period_ns
             self._publish(t_ns, airspeed)
         self._log_message()
-
-    def _subscribers_ok(self) -> bool:
-        return self.pub.get_subscription_count() >= self.params["start_min_subscribers"]
 
     def _on_setpoint(self, msg) -> None:
         self.logic.command_setpoint(float(msg.data))
@@ -116,7 +112,8 @@ class TunnelNode(RigNode):
         while rclpy.ok():
             self.spin_some(0.02)
             now = time.perf_counter()
-            if self.last_tip_ns is None and now >= next_initial and self._subscribers_ok():  # let the plant start
+            # until the first tip sample, the initial airspeed lets the plant start
+            if self.last_tip_ns is None and now >= next_initial and self.subscribers_matched(self.pub):
                 next_initial = now + 0.1
                 self._publish(0, self.logic.airspeed_m_s)
             if now >= next_diag:
