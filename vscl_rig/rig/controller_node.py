@@ -24,6 +24,7 @@ from vscl_rig.model.observer import ObserverController
 from vscl_rig.rig import topics
 from vscl_rig.rig.core.controller_law import Watchdog
 from vscl_rig.rig.core.params import CONTROLLER_PARAMS
+from vscl_rig.rig.core.plant_sim import StampedInputs
 from vscl_rig.rig.node_common import OK, WARN, RigNode, run_node
 from vscl_rig.rig.wire import JointStateEncoder, decode_joint_state, decode_stamped_xyz
 
@@ -51,7 +52,7 @@ class ControllerNode(RigNode):
         self.use_fast_subscriptions(hot)
         self._encoder = JointStateEncoder([f"afc_actuator{j + 1}" for j in range(self.model.n_actuators)])
         self._last_bytes = self._encoder.encode(0, np.zeros(self.model.n_actuators))
-        self.airspeeds: deque[tuple[int, float]] = deque(maxlen=4096)
+        self.airspeeds = StampedInputs()
         self.pending: deque[tuple[int, np.ndarray]] = deque()
         self.last_stamp_ns = -1
         self.samples = 0
@@ -72,7 +73,7 @@ class ControllerNode(RigNode):
         decoded = self.decoded(decode_stamped_xyz, data, "airspeed")
         if decoded is None:
             return
-        self.airspeeds.append(decoded[:2])
+        self.airspeeds.add(decoded[0], decoded[1])
         if self.params["lockstep"]:
             self._process_pending()
 
@@ -98,14 +99,8 @@ class ControllerNode(RigNode):
 
     def _airspeed_at(self, t_ns: int) -> float | None:
         """Airspeed of the latest message stamped <= t (lockstep) or the latest one (real time)."""
-        if not self.airspeeds:
-            return None
-        if not self.params["lockstep"]:
-            return self.airspeeds[-1][1]
-        for stamp, v in reversed(self.airspeeds):
-            if stamp <= t_ns:
-                return v
-        return None
+        hit = self.airspeeds.at(t_ns) if self.params["lockstep"] else self.airspeeds.newest_item
+        return None if hit is None else hit[1]
 
     def _process_pending(self) -> None:
         """Run the law on the pending samples in order. In real time a backlog (after a stall) is
@@ -114,7 +109,8 @@ class ControllerNode(RigNode):
         lockstep = self.params["lockstep"]
         while self.pending:
             t_ns, y = self.pending[0]
-            if self.params["lockstep"] and (not self.airspeeds or self.airspeeds[-1][0] < t_ns):
+            newest = self.airspeeds.newest_stamp_ns
+            if self.params["lockstep"] and (newest is None or newest < t_ns):
                 return  # wait for the airspeed at t
             self.pending.popleft()
             airspeed = self._airspeed_at(t_ns)

@@ -200,7 +200,8 @@ class StampedInputs:
     The rig's contract (docs/rig.md): a command or airspeed stamped t (the time of the sample it
     answers) is applied by the plant from its first step after t, i.e. over [t_k, t_k+1) the plant
     applies the newest input stamped <= t_(k-1): one step of computational delay, as a DAC written
-    at the next tick. Entries older than the one in effect are dropped.
+    at the next tick. Entries older than the one in effect are dropped. The controller node looks
+    up the airspeed of each sample the same way.
     """
 
     def __init__(self, maxlen: int = 4096):
