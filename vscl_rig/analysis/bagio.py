@@ -28,16 +28,20 @@ import tempfile
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any, Final, cast
 
+from rosbags.interfaces import Connection
 from rosbags.rosbag2 import Reader, ReaderError, Writer, WriterError
 from rosbags.rosbag2.enums import StoragePlugin
+from rosbags.rosbag2.storage_mcap import McapWriter
+from rosbags.rosbag2.storage_sqlite3 import Sqlite3Writer
 from rosbags.typesys import Stores, get_typestore
 
 from vscl_rig.errors import BagError
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 _OP_HEADER, _OP_FOOTER, _OP_CHUNK, _OP_DATA_END = 0x01, 0x02, 0x06, 0x0F
-ROSBAG2_VERSION = 9  # Jazzy writes rosbag2 version 9
+ROSBAG2_VERSION: Final = 9  # Jazzy writes rosbag2 version 9
 
 _TYPESTORE = None
 
@@ -75,7 +79,7 @@ class IncrementalBagWriter:
             raise BagError(f"output: cannot create bag {str(self.path)!r} ({exc})") from exc
         if storage == "sqlite3":
             self._reopen_sqlite_for_any_thread()
-        self._connections: dict[str, object] = {}
+        self._connections: dict[str, Connection] = {}
         self.counts: dict[str, int] = {}
         self._last_timestamp_ns = 0
         self.closed = False
@@ -91,7 +95,8 @@ class IncrementalBagWriter:
         """
         import sqlite3
 
-        storage = self._writer.storage
+        # open() has set the storage; its protocol type names neither conn nor cursor
+        storage = cast(Sqlite3Writer, self._writer.storage)
         storage.conn.commit()
         storage.conn.close()
         storage.conn = sqlite3.connect(f"file:{storage.path}", uri=True, check_same_thread=False)
@@ -141,12 +146,14 @@ class IncrementalBagWriter:
         storage = self._writer.storage
         if storage is None:
             return
+        # the storage's protocol type names none of these: the plugin chosen in __init__ is known
         if self.storage == "mcap":
-            if storage.chunk.msgs:  # only chunks with messages (schemas/channels wait for the next one)
-                storage.close_chunk()
-            storage.bio.flush()
+            mcap = cast(McapWriter, storage)
+            if mcap.chunk.msgs:  # only chunks with messages (schemas/channels wait for the next one)
+                mcap.close_chunk()
+            mcap.bio.flush()
         else:
-            storage.conn.commit()
+            cast(Sqlite3Writer, storage).conn.commit()
 
     def close(self) -> None:
         """Write the MCAP summary/footer and ``metadata.yaml``."""
@@ -185,8 +192,11 @@ class BagContents:
     recovered: bool = False
     notes: list[str] = field(default_factory=list)
 
-    def messages(self, topic: str) -> list[tuple[int, object]]:
-        """Deserialised messages of ``topic`` as (log time ns, rosbags message object)."""
+    def messages(self, topic: str) -> list[tuple[int, Any]]:
+        """Deserialised messages of ``topic`` as (log time ns, rosbags message object).
+
+        The message class follows the topic's type, known only when the bag is read (hence ``Any``).
+        """
         if topic not in self.topics:
             raise BagError(f"bag {str(self.path)!r} has no topic {topic!r} (topics: {sorted(self.topics)})")
         msgtype = self.topics[topic].msgtype
@@ -307,7 +317,7 @@ def read_bag(path: str | os.PathLike, topics: Iterable[str] | None = None) -> Ba
             bag.recovered = True
         return bag
     except (ReaderError, FileNotFoundError) as exc:
-        first_error = exc
+        first_error: Exception = exc
     except Exception as exc:  # a corrupted file can fail anywhere in the parser
         first_error = exc
     if storage_file.suffix != ".mcap":

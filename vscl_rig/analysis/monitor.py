@@ -212,7 +212,7 @@ class FlutterMonitor:
         k = int(round(t_s * self.settings.sample_rate_hz))
         if self._index and k <= self._index[-1]:
             return None
-        if not self._index and self._first_index is None:
+        if self._first_index is None:  # the first sample taken
             self._first_index = k
         self._index.append(k)
         self._values.append(values)
@@ -341,12 +341,12 @@ class FlutterMonitor:
         for tr, (v, f, _f_sd, g, g_sd, _t) in usable:
             self.per_track[tr.ident] = damping_extrapolation(v, g, g_sd, airspeed_m_s, ps, mode=f"track{tr.ident}",
                                                              frequency_hz=f)
-        damping = self._critical_mode_damping(usable, windows, none[0])
+        critical, damping = self._critical_mode_damping(usable, windows, none[0])
         # the flutter margin is that of the coupled pair: without one found in the data, none
-        margin = self._flutter_margin(self._track(self.critical_track), windows, airspeed_m_s,
+        margin = self._flutter_margin(self._track(critical), windows, airspeed_m_s,
                                       partner=self.partner_track) if self.partner_track is not None or \
             not REQUIRE_PAIR_FOR_MARGIN else none[1]
-        damping, divergence = self._divergence(usable, damping, airspeed_m_s, min_v, none[2])
+        damping, divergence = self._divergence(usable, damping, critical, airspeed_m_s, min_v, none[2])
         flutter = [p.predicted_m_s for p in (damping, margin) if p.kind == "flutter"]
         # a flutter predicted clearly before the divergence (below its interval) comes first
         if divergence.kind == "divergence" and flutter and min(flutter) < divergence.low_m_s:
@@ -366,8 +366,8 @@ class FlutterMonitor:
                 usable.append((tr, arrays))
         return usable
 
-    def _critical_mode_damping(self, usable, windows, no_prediction: Prediction) -> Prediction:
-        """Choose the critical mode (``critical_track``, ``partner_track``) and return its damping fit.
+    def _critical_mode_damping(self, usable, windows, no_prediction: Prediction) -> tuple[int, Prediction]:
+        """Choose the critical mode (``critical_track``, ``partner_track``): (its track, its damping fit).
 
         A binary flutter is a coalescence: the two modes of the coupled pair move towards each other in
         frequency as the airspeed rises. The pair whose frequency ratio falls most significantly (at least
@@ -387,18 +387,18 @@ class FlutterMonitor:
             if not (damping.trend_score >= MIN_TREND_SCORE):
                 # a flat or falling damping trend says nothing of where it crosses zero
                 damping = dataclasses.replace(no_prediction, based_on_m_s=damping.based_on_m_s, mode=damping.mode)
-            return damping
+            return self.critical_track, damping
         self.partner_track = None
         if rising:
             self.critical_track = max(rising)[1]
-            return self.per_track[self.critical_track]
+            return self.critical_track, self.per_track[self.critical_track]
         self.critical_track = max(usable, key=lambda item: float(np.median(item[1][3][-3:])))[0].ident
-        return no_prediction
+        return self.critical_track, no_prediction
 
-    def _divergence(self, usable, damping: Prediction, airspeed_m_s: float, min_v: float,
+    def _divergence(self, usable, damping: Prediction, critical: int, airspeed_m_s: float, min_v: float,
                     no_prediction: Prediction) -> tuple[Prediction, Prediction]:
         """The lowest mode whose frequency falls towards zero (a divergence prediction), and the damping
-        prediction relabelled a divergence when the critical mode's own frequency reaches zero where its
+        prediction relabelled a divergence when the ``critical`` track's own frequency reaches zero where its
         damping does (the frequency of a flutter mode falls too, as it coalesces, but not to zero there)."""
         ps = self.settings.prediction
         divergence = no_prediction
@@ -408,8 +408,8 @@ class FlutterMonitor:
                                                     or candidate.predicted_m_s < divergence.predicted_m_s):
                 divergence = candidate
         if damping.kind == "flutter":
-            tv, tf, tf_sd = self._track(self.critical_track).arrays(min_v)[:3]
-            own = frequency_extrapolation(tv, tf, tf_sd, airspeed_m_s, ps, mode=f"track{self.critical_track}")
+            tv, tf, tf_sd = self._track(critical).arrays(min_v)[:3]
+            own = frequency_extrapolation(tv, tf, tf_sd, airspeed_m_s, ps, mode=f"track{critical}")
             if own.kind == "divergence" and own.predicted_m_s <= 1.1 * damping.predicted_m_s:
                 damping = dataclasses.replace(damping, kind="divergence")
                 if divergence.kind == "none" or own.predicted_m_s < divergence.predicted_m_s:
@@ -472,9 +472,10 @@ class FlutterMonitor:
             lo, hi = sorted((c, partner_est), key=lambda e: e.frequency_hz)
             a_rows.append(lo)
             b_rows.append(hi)
-        def cols(rows):
-            return [np.array([getattr(r, k) for r in rows]) for k in
-                    ("frequency_hz", "frequency_std_hz", "damping_g", "damping_g_std")]
+        def cols(rows: list[MonitorEstimate]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+            f, f_sd, g, g_sd = (np.array([getattr(r, k) for r in rows]) for k in
+                                ("frequency_hz", "frequency_std_hz", "damping_g", "damping_g_std"))
+            return f, f_sd, g, g_sd
         return flutter_margin(np.array([r.airspeed_m_s for r in a_rows]), *cols(a_rows), *cols(b_rows),
                               airspeed_m_s, self.settings.prediction,
                               mode=f"track{crit.ident}+" + (f"track{partner}" if partner is not None else "partner"))

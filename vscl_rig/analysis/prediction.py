@@ -124,7 +124,8 @@ class PredictionSettings:
     extra: dict = field(default_factory=dict)
 
 
-def _weighted_fit(x: np.ndarray, y: np.ndarray, sd: np.ndarray, degree: int, overlap: float = 1.0):
+def _weighted_fit(x: np.ndarray, y: np.ndarray, sd: np.ndarray, degree: int, overlap: float = 1.0
+                  ) -> tuple[np.ndarray, np.ndarray] | None:
     """Weighted polynomial least squares: (coefficients highest power first, covariance) or None."""
     w = 1.0 / np.maximum(sd, 1e-300) ** 2
     design = np.vander(x, degree + 1)

@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+import numpy.typing as npt
 
 from vscl_rig.analysis.bagio import BagContents, read_bag
 from vscl_rig.analysis.identification import IdentificationSettings, ModeEstimate, sliding_window_identification
@@ -267,7 +268,7 @@ def pk_flutter_mode(curves: dict, flutter_speed_m_s: float | None) -> str | None
 
 
 # ---------------------------------------------------------------------------------------- onset
-def zero_crossing(v_m_s: np.ndarray, g: np.ndarray, g_std: np.ndarray | None = None
+def zero_crossing(v_m_s: npt.ArrayLike, g: npt.ArrayLike, g_std: npt.ArrayLike | None = None
                   ) -> tuple[float | None, float | None]:
     """Airspeed where the damping g crosses zero from below and stays above (flutter onset).
 

@@ -107,19 +107,21 @@ def synthetic_ramp(onset_m_s: float = 195.0, v_start_m_s: float = 150.0, ramp_ra
                               shapes=np.array([[1e-3, 1e-3], [0.4, -0.8]]), force_rms=[2.0, 1.0],
                               seed=seed, block=10)
 
-    def ramp(t):
+    def ramp_up(t):
         return min(v_start_m_s + ramp_rate_m_s2 * t, v_max_m_s)
 
+    ramp = ramp_up
     y = run(ramp)
     rms = np.sqrt(np.mean(y[t_s < 5.0, 0] ** 2))
     over = np.nonzero(np.abs(y[:, 0]) > trip_factor * rms)[0]
     trip_time_s = float(t_s[over[0]]) if over.size else None
     if trip_time_s is not None:
-        v_trip = ramp(trip_time_s)
+        v_trip = ramp_up(trip_time_s)
 
-        def ramp(t, base=ramp):  # noqa: F811  (ramp down after the trip)
-            return base(t) if t < trip_time_s else max(v_start_m_s, v_trip - 20.0 * (t - trip_time_s))
+        def ramp_up_then_down(t):  # ramp down after the trip
+            return ramp_up(t) if t < trip_time_s else max(v_start_m_s, v_trip - 20.0 * (t - trip_time_s))
 
+        ramp = ramp_up_then_down
         y = run(ramp)
         keep = t_s <= trip_time_s + 1.0
         t_s, y = t_s[keep], y[keep]
