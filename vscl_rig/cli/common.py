@@ -107,17 +107,20 @@ def parse_boxes(text: str | None) -> tuple[bool | None, tuple[int, int] | None]:
 
 def parse_range(text: str, name: str) -> np.ndarray:
     """Parse 'start:stop:step' (inclusive stop) or a comma list into a float array."""
-    try:
-        parts = [float(x) for x in text.split(":")] if ":" in text else None
-        values = None if parts else np.array([float(x) for x in text.split(",") if x.strip()])
-        if parts is not None:
-            start, stop, inc = parts
-    except ValueError as exc:
-        raise InputError(f"{name}: expected START:STOP:STEP or a comma list, got {text!r}") from exc
-    if parts is not None:
+    malformed = f"{name}: expected START:STOP:STEP or a comma list, got {text!r}"
+    if ":" in text:
+        try:
+            start, stop, inc = (float(x) for x in text.split(":"))
+        except ValueError as exc:
+            raise InputError(malformed) from exc
         if inc <= 0:
             raise InputError(f"{name}: step must be > 0, got {text!r}")
         values = np.arange(start, stop + 0.5 * inc, inc)
+    else:
+        try:
+            values = np.array([float(x) for x in text.split(",") if x.strip()])
+        except ValueError as exc:
+            raise InputError(malformed) from exc
     if values.size == 0:
         raise InputError(f"{name}: empty list from {text!r}")
     return values

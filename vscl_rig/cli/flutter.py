@@ -166,7 +166,7 @@ def run(args: argparse.Namespace) -> int:
     t = analysis.timings_s
     progress(f"structure {t['structure_s']:.2f} s, Qhh {t['qhh_s']:.2f} s"
              f"{' (cache)' if analysis.gaf.from_cache else ''}, p-k {t['pk_s']:.2f} s", quiet)
-    extra = {}
+    extra: dict[str, object] = {}
     if convergence is not None:
         extra["mesh_convergence"] = convergence.as_dict()
     if args.plot:

@@ -6,6 +6,7 @@ import argparse
 import json
 import shutil
 from pathlib import Path
+from typing import Any
 
 from vscl_rig.cli.common import print_json, progress
 from vscl_rig.errors import InputError
@@ -51,7 +52,7 @@ def run(args: argparse.Namespace) -> int:
     meta = json.loads((out / "sweep.json").read_text())
     objectives = meta["spec"]["objectives"]
     best = best_point(summary.rows, objectives)
-    result = {
+    result: dict[str, Any] = {
         "points": summary.points, "completed": summary.completed, "failed": summary.failed,
         "computed_now": summary.computed_now, "skipped": summary.skipped, "remaining": summary.remaining,
         "wall_s": summary.wall_s, "compute_wall_s": summary.compute_wall_s,

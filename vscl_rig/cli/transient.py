@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 
@@ -71,8 +72,11 @@ def run(args: argparse.Namespace) -> int:
         "newmark_vs_statespace_rel": main.newmark_vs_statespace,
         "open_loop_poles": [[p.real, p.imag] for p in main.open_loop_poles],
     }
+    closed_loop_poles = np.zeros(0, complex)
     if ctrl:
-        result["closed_loop_poles"] = [[p.real, p.imag] for p in np.sort_complex(ctrl.closed_loop_poles)]
+        # a controlled transient has its closed-loop poles
+        closed_loop_poles = np.sort_complex(cast(np.ndarray, ctrl.closed_loop_poles))
+        result["closed_loop_poles"] = [[p.real, p.imag] for p in closed_loop_poles]
         result["sigma"] = args.sigma
     if args.json:
         print_json(result)
@@ -82,6 +86,6 @@ def run(args: argparse.Namespace) -> int:
     if ctrl:
         print(f"uncontrolled amplitude over the last 0.1 s: {1e3 * free.tip_amplitude_last_0p1s_m:.4f} mm "
               f"(ratio {free.tip_amplitude_last_0p1s_m / ctrl.tip_amplitude_last_0p1s_m:.1f})")
-        print("closed-loop poles: " + ", ".join(f"{p:.2f}" for p in np.sort_complex(ctrl.closed_loop_poles)))
+        print("closed-loop poles: " + ", ".join(f"{p:.2f}" for p in closed_loop_poles))
     print(f"Newmark vs state space: max difference {100 * main.newmark_vs_statespace:.4f} % of peak")
     return 0

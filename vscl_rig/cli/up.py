@@ -55,8 +55,8 @@ def _model_file(args, quiet: bool) -> str:
     of the plate config (its embedded config hash differs)."""
     from vscl_rig.model.modelfile import load_plant_model  # here, not at the top: scipy (+0.3 s on --help)
 
-    config = load_plate(args.plate or DEFAULT_PLATE) if (args.plate or not args.model) else None
     if args.model:
+        config = load_plate(args.plate) if args.plate else None
         model = load_plant_model(args.model)
         if config is not None and model.config_sha256 and model.config_sha256 != config_sha256(config):
             same_name = model.plate_name == config.name
@@ -66,6 +66,7 @@ def _model_file(args, quiet: bool) -> str:
                 "give one of them, or rebuild the model with `vscl-rig build`")
         progress(f"model file {args.model}: plate {model.plate_name}", quiet)
         return args.model
+    config = load_plate(args.plate or DEFAULT_PLATE)
     target = Path(args.model_dir) / f"{config.name}.npz"
     sha = config_sha256(config)
     reason = "it does not exist"

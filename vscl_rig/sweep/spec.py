@@ -18,6 +18,7 @@ import itertools
 import json
 import math
 import re
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Annotated, Any, Literal
@@ -318,6 +319,9 @@ class Sweep:
             return [dict(zip([p.path for p in params], c, strict=True))
                     for c in zip(*[p.values for p in params], strict=True)]
         n = self.spec.sampling.samples
+        if n is None:  # sweep_from_dict refuses this already; a Sweep built around a SweepFile may not
+            raise ConfigError(f"{self.source}: sampling.samples: {method} sampling needs a sample count >= 1 "
+                              "(value: None)")
         if method == "lhs":
             from scipy.stats import qmc
 
@@ -364,7 +368,7 @@ def _check_type_by_validation(sweep_base: dict, loc: list, value, field: str, wh
                 raise ConfigError(f"{what}: {value!r} is not a valid {field} ({sub}: {err.get('msg')})") from None
 
 
-def _format_error(source: str, err: dict) -> str:
+def _format_error(source: str, err: Mapping[str, Any]) -> str:
     loc = ".".join(str(p) for p in err.get("loc", ()))
     msg = err.get("msg", "invalid").removeprefix("Value error, ")
     value = err.get("input")
