@@ -55,12 +55,13 @@ class ControllerNode(RigNode):
                               "`vscl-rig build`")
         self.model = load_plant_model(p["model_file"])
         self.law: ObserverController | ZeroCommandLaw
-        if self.model.open_loop_only:  # no schedule: 0 V throughout, the graph and its lockstep unchanged
+        schedule = self.model.schedule
+        if schedule is None:  # open loop only: 0 V throughout, the graph and its lockstep unchanged
             self.law = ZeroCommandLaw(self.model.n_actuators, self.model.n_sensors, p["voltage_limit_v"])
             if p["enabled"]:
                 self.get_logger().warning(f"open loop only: {self.model.open_loop_only}; enabled ignored")
         else:
-            self.law = ObserverController(self.model.schedule, p["voltage_limit_v"], p["airspeed_quantum_m_s"],
+            self.law = ObserverController(schedule, p["voltage_limit_v"], p["airspeed_quantum_m_s"],
                                           reset_gap_s=max(p["watchdog_timeout_s"], 0.01))
         self.watchdog = Watchdog(p["watchdog_timeout_s"])
         self.period_ns = int(round(1e9 / p["sample_rate_hz"]))
@@ -75,7 +76,7 @@ class ControllerNode(RigNode):
         self._encoder = JointStateEncoder([f"afc_actuator{j + 1}" for j in range(self.model.n_actuators)])
         self.gate: AnswerGate[bytes] = AnswerGate()
         self._last_bytes = b""  # nothing published yet
-        self.airspeeds = StampedInputs()
+        self.airspeeds: StampedInputs[float] = StampedInputs()
         self.backlog = SampleBacklog(p["lockstep"])
         self.last_command = np.zeros(self.model.n_actuators)
         self.watchdog_active = False

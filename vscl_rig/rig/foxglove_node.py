@@ -28,8 +28,10 @@ import os
 import secrets
 import threading
 import time
+from typing import cast
 
 import rclpy
+from rclpy.subscription import Subscription
 
 from vscl_rig.errors import ConfigError
 from vscl_rig.rig import topics
@@ -81,7 +83,7 @@ def command_message(command: Command):
 
     msgtype = COMMAND_TOPICS[command.topic]
     if msgtype == "std_msgs/msg/Float64":
-        return Float64(data=float(command.value))
+        return Float64(data=cast(float, command.value))  # a Float64 command's value is a checked float
     if msgtype == "std_msgs/msg/Bool":
         return Bool(data=bool(command.value))
     return Empty()
@@ -134,7 +136,7 @@ class _Listener:
         try:
             check_client_channel(channel.topic, channel.encoding, channel.schema_name)
         except LiveInputError as exc:
-            self.bridge.refuse(f"client {client.id}: {exc}")
+            self.bridge.refuse_client(f"client {client.id}: {exc}")
             return
         with self.lock:
             self.client_channels[(client.id, channel.id)] = (channel.topic, channel.encoding)
@@ -148,14 +150,14 @@ class _Listener:
             channel = self.client_channels.get((client.id, client_channel_id))
             token = self.client_tokens.get(client.id)
         if channel is None:
-            self.bridge.refuse(f"client {client.id}: message on channel {client_channel_id} refused "
+            self.bridge.refuse_client(f"client {client.id}: message on channel {client_channel_id} refused "
                                "(not an accepted command channel)")
             return
         try:
             self.bridge.access.check(token)
             command = decode_client_command(channel[0], channel[1], data, _deserialize_cdr)
         except (AccessDenied, LiveInputError) as exc:
-            self.bridge.refuse(f"client {client.id}: {exc}")
+            self.bridge.refuse_client(f"client {client.id}: {exc}")
             return
         self.bridge.commands.put(command)
 
@@ -175,7 +177,7 @@ class _Listener:
             with self.lock:
                 self.client_tokens[client.id] = value
             if not ok:
-                self.bridge.refuse(f"client {client.id}: control token refused")
+                self.bridge.refuse_client(f"client {client.id}: control token refused")
             out.append(Parameter(TOKEN_PARAMETER, value="accepted" if ok else "refused"))
         return out
 
@@ -205,13 +207,15 @@ class FoxgloveNode(RigNode):
         try:
             self.server = foxglove.start_server(
                 name="vscl_rig", host=p["bind"], port=p["port"], capabilities=capabilities,
-                server_listener=self.listener, supported_encodings=["cdr", "json"],
+                # the SDK's ServerListener protocol lists every callback; it calls those the listener defines
+                server_listener=self.listener,  # type: ignore[arg-type]
+                supported_encodings=["cdr", "json"],
                 message_backlog_size=p["message_backlog"])
         except Exception as exc:  # the SDK raises its own error for a port in use
             raise ConfigError(f"parameter foxglove.port={p['port']}: cannot serve on {p['bind']} ({exc})") from None
         self.command_pubs = create_command_publishers(self) if p["allow_control"] else {}
         self.diagnostics_pub = topics.create_publisher(self, topics.DIAGNOSTICS)
-        self.ros_subscriptions: dict[str, object] = {}
+        self.ros_subscriptions: dict[str, Subscription] = {}
         host = f"[{p['bind']}]" if ":" in p["bind"] else p["bind"]
         self.url = f"ws://{host}:{self.server.port}"
         print(f"foxglove: serving {len(self.channels)} topics at {self.url}"
@@ -220,7 +224,8 @@ class FoxgloveNode(RigNode):
             print(f"foxglove: control token {self.access.token} (set the server parameter "
                   f"{TOKEN_PARAMETER} to it before publishing)", flush=True)
 
-    def refuse(self, text: str) -> None:
+    def refuse_client(self, text: str) -> None:
+        """A client's message or channel refused (not a ROS topic's: no rig event); warned, counted."""
         self.refused += 1
         self.get_logger().warning(f"refused: {text}", throttle_duration_sec=0.5)
 

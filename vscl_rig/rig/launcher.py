@@ -34,7 +34,7 @@ import threading
 import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import rclpy
 import yaml
@@ -136,7 +136,8 @@ def format_param(value: Any) -> str:
 def child_environment(network: bool = False) -> dict[str, str]:
     """The nodes' environment: ours, with one BLAS thread (see :mod:`vscl_rig.rig`) and discovery on
     the local host only unless ``network`` (then the local network: SUBNET)."""
-    env = limit_blas_threads(dict(os.environ))
+    env = dict(os.environ)
+    limit_blas_threads(env)
     env[DISCOVERY_ENV] = "SUBNET" if network else "LOCALHOST"
     use_rig_profiles(env)  # the rig's Fast DDS defaults (heartbeat period), unless the user has a file
     env.setdefault("PYTHONUNBUFFERED", "1")
@@ -369,9 +370,11 @@ def _float(values: dict[str, Any], key: str) -> float | None:
 
 def _finite(text: str | None) -> float | None:
     """A number of a /monitor/predictions value, None when absent, NaN or infinite (JSON)."""
+    if text is None:
+        return None
     try:
         v = float(text)
-    except (TypeError, ValueError):
+    except ValueError:
         return None
     return v if math.isfinite(v) else None
 
@@ -668,18 +671,20 @@ class RigLauncher:
         return params
 
     def _recorder_parameters(self) -> dict[str, Any]:
-        params: dict[str, Any] = {"output": str(Path(self.options.record_bag).resolve())}
+        bag = cast(str, self.options.record_bag)  # the recorder runs only with --record
+        params: dict[str, Any] = {"output": str(Path(bag).resolve())}
         if self.real_time_priority:  # its own priority: just below the rig's loop, above everything else
             params["real_time_priority"] = max(1, self.real_time_priority - 1)
         return params
 
     def _foxglove_parameters(self) -> dict[str, Any]:
         o = self.options
-        return {"port": int(o.foxglove_port), "bind": o.bind, "allow_control": bool(o.allow_control)}
+        # the live nodes run only with their port given (self.live)
+        return {"port": int(cast(int, o.foxglove_port)), "bind": o.bind, "allow_control": bool(o.allow_control)}
 
     def _console_parameters(self) -> dict[str, Any]:
         o = self.options
-        return {"port": int(o.console_port), "bind": o.bind, "model_file": self.model_file,
+        return {"port": int(cast(int, o.console_port)), "bind": o.bind, "model_file": self.model_file,
                 "allow_control": not o.console_read_only}
 
     def param_value(self, node: str, key: str) -> float:
@@ -711,7 +716,7 @@ class RigLauncher:
         return sensor if sensor > 0 else self.param_value("plant", "rate_hz")
 
     def command(self, name: str, extra: dict[str, Any] | None = None) -> list[str]:
-        exe = self.recorder if name == "recorder" else node_command(name)
+        exe = cast(list[str], self.recorder) if name == "recorder" else node_command(name)  # with --record
         cmd = list(exe) + ["--ros-args"]
         params_file = self.config / "nodes" / f"{name}.yaml"
         if params_file.is_file():

@@ -388,12 +388,16 @@ class RigNode(Node):
         if self._last_status is not None:
             level, message, values, stamp_ns = self._last_status
             self.publish_status(level, message, values, stamp_ns, final=True)
-        for pub in (self.events_pub, self.diagnostics_pub):
-            if pub is not None:
+        for status_pub in (self.events_pub, self.diagnostics_pub):
+            if status_pub is not None:
                 try:
-                    pub.wait_for_all_acked(Duration(seconds=1.0))
+                    status_pub.wait_for_all_acked(Duration(seconds=1.0))
                 except Exception:  # noqa: BLE001 - best effort on the way out
                     pass
+
+    def run(self) -> None:
+        """The node's loop until shutdown (every node defines it; :func:`run_node` calls it)."""
+        raise NotImplementedError
 
     def on_finish(self) -> None:
         """Hook before the final status (override: refresh the values, last events)."""

@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import time
 from pathlib import Path
+from typing import Any
 
 from vscl_rig.errors import ConfigError, StartError
 from vscl_rig.model.aeroelastic.frozen_k import FrozenKPlant
@@ -67,7 +68,7 @@ class PlantNode(RigNode):
         self.command_stale = True
         self.stats = TimingStats()
         self.latency = LatencyTracker(self.stats)
-        self.airspeeds = StampedInputs()
+        self.airspeeds: StampedInputs[float] = StampedInputs()
         self.first_airspeed = False
         self.waiting_for = ""
         self.lockstep_wait = LockstepWait()
@@ -93,7 +94,7 @@ class PlantNode(RigNode):
         n = self.model.n_modes
         self._state_encoder = JointStateEncoder([f"mode{i + 1}" for i in range(n)], n_velocity=n)
         self._tip_encoder = StampedXyzEncoder(topics.message_class(topics.TIP_DISPLACEMENT))
-        self._tip_xy = tuple(float(c) for c in self.model.tip_position_m[:2])
+        self._tip_xy = (float(self.model.tip_position_m[0]), float(self.model.tip_position_m[1]))
         self._clock_msg = topics.message_class(topics.CLOCK)()
         clock_hz = p["clock_rate_hz"]
         self._clock_every = 1 if clock_hz <= 0 else max(1, int(round(p["rate_hz"] / clock_hz)))
@@ -226,11 +227,12 @@ class PlantNode(RigNode):
     def publish_diagnostics(self, wall_elapsed_s: float) -> None:
         sim = self.sim
         report = sim.last_airspeed_report
-        values = {
+        achieved_rate_hz = sim.step_index / wall_elapsed_s if wall_elapsed_s > 0 else 0.0
+        values: dict[str, Any] = {
             "mode": "lockstep" if self.params["lockstep"] else "real_time",
             "sim_time_s": sim.time_ns * 1e-9, "steps": sim.step_index,
             "wall_time_s": wall_elapsed_s,
-            "achieved_rate_hz": sim.step_index / wall_elapsed_s if wall_elapsed_s > 0 else 0.0,
+            "achieved_rate_hz": achieved_rate_hz,
             "airspeed_requested_m_s": report.requested_m_s, "airspeed_m_s": report.applied_m_s,
             "airspeed_clamped": report.clamped, "airspeed_clamped_count": sim.clamp_count,
             "tip_displacement_m": sim.tip_displacement_m, "max_abs_tip_m": sim.max_abs_tip_m,
@@ -242,7 +244,7 @@ class PlantNode(RigNode):
         }
         values.update(self.stats.summary())
         if self.params["lockstep"]:
-            values.update({"time_policy": "lockstep", "real_time_factor": values["achieved_rate_hz"] * sim.dt_s})
+            values.update({"time_policy": "lockstep", "real_time_factor": achieved_rate_hz * sim.dt_s})
         else:
             wall_ns = 0 if self._run_wall_start_ns is None else time.perf_counter_ns() - self._run_wall_start_ns
             values.update(self.pause.summary(sim.time_ns, wall_ns))

@@ -38,6 +38,7 @@ recorded as a topic.
 
 from __future__ import annotations
 
+import functools
 import importlib
 import json
 import os
@@ -45,6 +46,7 @@ import signal
 import sys
 import threading
 import time
+from dataclasses import dataclass
 
 import rclpy
 from rclpy.event_handler import SubscriptionEventCallbacks
@@ -54,6 +56,7 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 from rclpy.signals import SignalHandlerOptions
+from rclpy.subscription import Subscription
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
 
 from vscl_rig.analysis.bagio import IncrementalBagWriter
@@ -141,8 +144,8 @@ class RecorderNode:
                                           if spec.qos == "data" and t not in (topics.RIG_EVENTS, topics.DIAGNOSTICS))
         self.published_by: dict[str, dict[str, int]] = {}
         self.rig_config: str | None = None
-        self._subscriptions = {}
-        self._fast = None
+        self._subscriptions: dict[str, Subscription] = {}
+        self._fast: FastSubscriptions | None = None
         self._skipped: set[str] = set()
         self.unrecorded_publishers: list[str] = []
         self._durability: dict[str, object] = {}
@@ -180,9 +183,9 @@ class RecorderNode:
 
     def _subscribe(self, topic: str, msgtype: str, qos) -> None:
         self._durability[topic] = qos.durability
-        events = SubscriptionEventCallbacks(message_lost=lambda info, topic=topic: self._on_lost(topic, info))
+        events = SubscriptionEventCallbacks(message_lost=functools.partial(self._on_lost, topic))
         self._subscriptions[topic] = self.node.create_subscription(
-            _message_class(msgtype), topic, lambda data, topic=topic: self.on_message(topic, data), qos, raw=True,
+            _message_class(msgtype), topic, functools.partial(self.on_message, topic), qos, raw=True,
             event_callbacks=events)
         try:  # every subscription is taken through one wait set (rebuilt when one is added)
             self._fast = FastSubscriptions(self.node, list(self._subscriptions.values()))
@@ -334,18 +337,26 @@ def _message_class(msgtype: str):
     return getattr(importlib.import_module(f"{package}.msg"), name)
 
 
+@dataclass
+class _StopRequest:
+    """The signals asking the recorder to stop: when the first came (monotonic s) and how many came."""
+
+    requested_s: float | None = None
+    count: int = 0
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv if argv is None else argv
     restrict_discovery()
     use_rig_profiles()
     # Own signal handling: a signal asks for a drain, not an immediate shutdown (see module docstring).
     rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
-    stop = {"requested_s": None, "count": 0}
+    stop = _StopRequest()
 
     def request_stop(signum, frame):
-        stop["count"] += 1
-        if stop["requested_s"] is None:
-            stop["requested_s"] = time.monotonic()
+        stop.count += 1
+        if stop.requested_s is None:
+            stop.requested_s = time.monotonic()
             scheduling.arm_exit_alarm(EXIT_BOUND_S)
 
     signal.signal(signal.SIGINT, request_stop)
@@ -359,13 +370,14 @@ def main(argv: list[str] | None = None) -> int:
     executor = SingleThreadedExecutor()
     executor.add_node(recorder.node)
     try:
-        while stop["requested_s"] is None:
+        while stop.requested_s is None:
             recorder.spin_once(executor, 0.05)
+        requested_s = stop.requested_s  # set once, by the first signal
         p = recorder.params
-        while stop["count"] < 2:
+        while stop.count < 2:
             now = time.monotonic()
-            quiet = now - max(recorder.last_message_s, stop["requested_s"]) > p["drain_quiet_s"]
-            if quiet or now - stop["requested_s"] > p["drain_max_s"]:
+            quiet = now - max(recorder.last_message_s, requested_s) > p["drain_quiet_s"]
+            if quiet or now - requested_s > p["drain_max_s"]:
                 break
             recorder.spin_once(executor, 0.02)
     finally:

@@ -265,6 +265,8 @@ class TunnelNode(RigNode):
         self._drain()
 
     def _on_progress(self, msg) -> None:
+        if self.barrier is None:  # subscribed only with a barrier
+            return
         for status in msg.status:
             if status.name != "monitor/progress":
                 continue

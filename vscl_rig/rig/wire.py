@@ -131,7 +131,8 @@ class _Encoder:
         self._msg_type = type(template_msg)
         self._template = bytearray(serialize_message(template_msg))
         r = _Reader(bytes(self._template))
-        r.padding = []
+        self._padding: list[tuple[int, int]] = []  # filled as the reader passes alignment bytes
+        r.padding = self._padding
         self._order = r.order
         r.align(4)
         self._stamp_at = r.pos
@@ -145,7 +146,7 @@ class _Encoder:
         rosbags refuse the extra bytes) and zero the alignment bytes: the result is byte for byte
         what Fast DDS writes for the same message (test_rig_wire)."""
         del self._template[end:]
-        for start, stop in self._reader.padding:  # rclpy leaves whatever was in memory there
+        for start, stop in self._padding:  # rclpy leaves whatever was in memory there
             self._template[start:stop] = bytes(stop - start)
 
     def _put_stamp(self, buf: bytearray, stamp_ns: int) -> None:

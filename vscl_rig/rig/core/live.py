@@ -30,7 +30,7 @@ import threading
 from collections import deque
 from collections.abc import Iterable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, cast
 
 from vscl_rig.errors import VsclError
 from vscl_rig.rig.topics import AIRSPEED_SETPOINT, CONTROLLER_ENABLE, RESET_TRIP, TUNNEL_HOLD
@@ -210,7 +210,8 @@ def needs_confirmation(command: Command, airspeed_m_s: float | None, verified_ma
         return False
     if airspeed_m_s is not None and airspeed_m_s > verified_max_m_s:
         return True
-    return command.topic == AIRSPEED_SETPOINT and float(command.value) > verified_max_m_s
+    # a setpoint command's value is the float its parser checked (parse_console_command, decode_client_command)
+    return command.topic == AIRSPEED_SETPOINT and cast(float, command.value) > verified_max_m_s
 
 
 def _finite_airspeed(value: Any, where: str) -> float:
@@ -375,7 +376,7 @@ class SeriesBuffer:
         return out
 
 
-def parse_estimates(data: list[float], dims: list[tuple[str, int]]) -> list[dict[str, float]]:
+def parse_estimates(data: list[float], dims: list[tuple[str, int]]) -> list[dict[str, float | None]]:
     """``/monitor/estimates`` (Float64MultiArray data and layout dims as (label, size)) -> rows.
 
     Raises
@@ -473,6 +474,7 @@ class ConsoleState:
         self._lock = threading.Lock()
         self.series = {name: SeriesBuffer(1.0 / chart_rate_hz) for name in ("airspeed", "tip", "voltage")}
         self.model_info = dict(model_info or {})
+        self._max_estimates = max_estimates
         self.estimates: deque[dict] = deque(maxlen=max_estimates)
         self._new_estimates: list[dict] = []
         self.predictions: dict[str, dict] = {}
@@ -489,7 +491,7 @@ class ConsoleState:
         with self._lock:
             self.estimates.extend(rows)
             self._new_estimates.extend(rows)
-            del self._new_estimates[:-self.estimates.maxlen]
+            del self._new_estimates[:-self._max_estimates]
 
     def add_diagnostics(self, statuses: list[tuple[str, str, dict[str, str]]], now_s: float) -> None:
         """``[(name, message, {key: value})]`` of one DiagnosticArray; ``now_s`` a monotonic time."""

@@ -18,6 +18,7 @@ import functools
 import math
 from collections import deque
 from dataclasses import dataclass
+from typing import Generic, TypeVar
 
 import numpy as np
 
@@ -189,7 +190,10 @@ class PlantSimulator:
         self.divergence_reason = reason
 
 
-class StampedInputs:
+T = TypeVar("T")
+
+
+class StampedInputs(Generic[T]):
     """Inputs stamped in simulation time, looked up by "the newest one stamped at or before t".
 
     The rig's contract (docs/rig.md): a command or airspeed stamped t (the time of the sample it
@@ -200,9 +204,9 @@ class StampedInputs:
     """
 
     def __init__(self, maxlen: int = 4096):
-        self._items: deque[tuple[int, object]] = deque(maxlen=maxlen)
+        self._items: deque[tuple[int, T]] = deque(maxlen=maxlen)
 
-    def add(self, stamp_ns: int, value) -> None:
+    def add(self, stamp_ns: int, value: T) -> None:
         """Add (stamp, value); an equal stamp replaces, an older one than the newest is ignored."""
         items = self._items
         if items and stamp_ns <= items[-1][0]:
@@ -216,10 +220,10 @@ class StampedInputs:
         return self._items[-1][0] if self._items else None
 
     @property
-    def newest_item(self) -> tuple[int, object] | None:
+    def newest_item(self) -> tuple[int, T] | None:
         return self._items[-1] if self._items else None
 
-    def at(self, t_ns: int) -> tuple[int, object] | None:
+    def at(self, t_ns: int) -> tuple[int, T] | None:
         """(stamp, value) of the newest input stamped <= t_ns, or None."""
         items = self._items
         while len(items) > 1 and items[1][0] <= t_ns:
@@ -251,7 +255,7 @@ class HeldCommand:
         self.timeout_s = float(timeout_s)
         self._zero = np.zeros(n_actuators)
         self._zero.flags.writeable = False
-        self._inputs = StampedInputs()
+        self._inputs: StampedInputs[np.ndarray] = StampedInputs()
         self._received_s: float | None = None
         self.stale_events = 0
         self.applied_stamp_ns: int | None = None

@@ -113,7 +113,7 @@ class RecordQueue:
             self._wake.clear()
             if not self._items:
                 self._wake.wait(timeout_s)
-        batch = []
+        batch: list[tuple[str, bytes, int]] = []
         items = self._items
         while items and len(batch) < max_items:
             batch.append(items.popleft())

@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import os
 import signal
+from collections.abc import Collection
 from pathlib import Path
 
 #: the policy of every real-time thread of the rig (see the module docstring)
@@ -55,7 +56,7 @@ def process_threads(pid: int | str = "self") -> list[int]:
         return []
 
 
-def set_real_time(tids: list[int], levels: dict[int, int], cpus: list[int] | None = None) -> str | None:
+def set_real_time(tids: list[int], levels: dict[int, int], cpus: Collection[int] | None = None) -> str | None:
     """Pin each thread of ``tids`` to ``cpus`` (None or empty: keep) and give those in ``levels`` their
     level under :data:`REAL_TIME_POLICY`.
 

@@ -27,6 +27,7 @@ import math
 from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
+from typing import cast
 
 from vscl_rig.errors import ConfigError
 
@@ -290,10 +291,11 @@ class TunnelLogic:
         self._t_prev = t_s
         self._t_now = t_s
         if self.mode == "profile":
+            profile = cast(AirspeedProfile, self.profile)  # the mode is "profile" only with a profile
             if self._profile_t0 is None:
                 self._profile_t0 = t_s
             tau = t_s - self._profile_t0
-            wanted = self.profile.airspeed_at(tau)
+            wanted = profile.airspeed_at(tau)
             if wanted > self.envelope_limit_m_s:
                 if not self.envelope_held:
                     self.last_message = (f"profile held at the envelope limit {self.envelope_limit_m_s:g} m/s "
@@ -301,7 +303,7 @@ class TunnelLogic:
                 self.envelope_held = True
                 wanted = self.envelope_limit_m_s
             self.airspeed_m_s = wanted
-            if self.profile.is_complete(tau) and not self.complete:
+            if profile.is_complete(tau) and not self.complete:
                 self.complete = True
                 self.last_message = f"profile complete at t={t_s:.3f} s"
         elif self.mode == "held":
