@@ -12,9 +12,12 @@ Supersonic points are listed without a result (the doublet-lattice method is sub
 Traced alternatives to the shipped inputs (docs/agard445.md, "Traced alternatives"): ``--constants yates1987``
 puts the report's own material constants (E, G, nu of the data file, as E1 = E2 = E) on the plate,
 ``--density-from-mass`` scales the density so that the plate weighs the measured panel mass.
-``--matched-mass-ratio`` instead scales the air density of every test point by plate mass / test panel mass (the
-mass behind the tabulated mass ratios), so that the plate flutters at the test's mass ratio, as FLAAP's published
-comparison does (docs/agard445.md, "Other codes for the same wing").
+``--yates-modes`` flies the report's own finite-element modes (frequencies, shapes and generalised masses of
+test/data/agard445_6_yates_modes.json) instead of the plate's, the standard structural input for this wing
+(docs/agard445.md, "Flutter with the report's modes"); with ``--measured-frequencies`` their frequencies are
+replaced by the measured ones. ``--matched-mass-ratio`` instead scales the air density of every test point by
+plate mass / test panel mass (the mass behind the tabulated mass ratios), so that the plate flutters at the
+test's mass ratio, as FLAAP's published comparison does (docs/agard445.md, "Other codes for the same wing").
 """
 
 from __future__ import annotations
@@ -31,6 +34,7 @@ sys.path.insert(0, str(REPO))
 
 from vscl_rig.model.config import PlateConfig, load_plate_config, plate_config_from_dict  # noqa: E402
 from vscl_rig.model.structure.assembly import build_structural_model, plate_mass_kg  # noqa: E402
+from vscl_rig.model.structure.modal_data import load_modal_data  # noqa: E402
 from vscl_rig.model.studies.wind_tunnel import (  # noqa: E402
     TunnelPoint,
     compare_flutter,
@@ -56,9 +60,15 @@ def main() -> None:
                         help="scale the density so that the plate weighs the measured panel mass (data file)")
     parser.add_argument("--matched-mass-ratio", action="store_true",
                         help="air density x plate mass / test panel mass (data file), i.e. the test's mass ratio")
+    parser.add_argument("--yates-modes", action="store_true",
+                        help="flutter with the report's FE modes (test/data/agard445_6_yates_modes.json), "
+                             "not the plate's")
     parser.add_argument("--json", default=None, help="write the results to this JSON file")
     args = parser.parse_args()
 
+    if args.yates_modes and (args.constants != "config" or args.density_from_mass or args.mesh):
+        parser.error("--yates-modes replaces the plate's structure: --constants, --density-from-mass and --mesh "
+                     "do not apply to it")
     data = json.loads(Path(args.data).read_text())
     config = load_plate_config(args.plate)
     mesh = tuple(int(v) for v in args.mesh.split("x")) if args.mesh else None
@@ -66,26 +76,40 @@ def main() -> None:
         config = with_report_constants(config, data["material_equivalent_plate"]["yates_report_constants"])
     if args.density_from_mass:
         config = with_density_for_mass(config, data["panel_mass_kg"]["measured"], mesh)
-    sm = build_structural_model(config, n_modes=args.modes, mesh=mesh)
     measured = np.array(data["natural_frequencies_hz"]["measured"])
     yates_fe = np.array(data["natural_frequencies_hz"]["yates_fe_calculated"])
-    n = min(4, sm.n_modes)
-    mass = plate_mass_kg(sm.config, sm.mesh)
-    print(f"structural mesh {sm.mesh.nx}x{sum(sm.mesh.ny_per_segment)}, plate mass {mass:.4f} kg "
-          f"(measured {data['panel_mass_kg']['measured']} kg, from mu: {data['panel_mass_kg']['from_mass_ratio']} kg)")
-    print("| mode | measured [Hz] | Yates FE [Hz] | vscl_rig [Hz] | vs measured | vs Yates FE |")
-    print("|---|---|---|---|---|---|")
-    chars = sm.mode_character()
-    for i in range(n):
-        f = sm.frequencies_hz[i]
-        print(f"| {i + 1} {chars[i]} | {measured[i]:.2f} | {yates_fe[i]:.2f} | {f:.2f} | "
-              f"{100 * (f / measured[i] - 1):+.1f} % | {100 * (f / yates_fe[i] - 1):+.1f} % |")
+    if args.yates_modes:
+        sm = load_modal_data(REPO / "test/data/agard445_6_yates_modes.json", config)
+        if args.modes is not None:
+            sm = sm.truncated(args.modes)
+        n = min(4, sm.n_modes)
+        mass = data["panel_mass_kg"]["from_mass_ratio"]  # the report's modes are those of the tested model
+        print(f"the report's FE modes ({sm.source})")
+        print("| mode | measured [Hz] | report's FE modes [Hz] | vs measured |")
+        print("|---|---|---|---|")
+        for i in range(n):
+            f = sm.frequencies_hz[i]
+            print(f"| {i + 1} | {measured[i]:.2f} | {f:.4f} | {100 * (f / measured[i] - 1):+.1f} % |")
+    else:
+        sm = build_structural_model(config, n_modes=args.modes, mesh=mesh)
+        n = min(4, sm.n_modes)
+        mass = plate_mass_kg(sm.config, sm.mesh)
+        print(f"structural mesh {sm.mesh.nx}x{sum(sm.mesh.ny_per_segment)}, plate mass {mass:.4f} kg (measured "
+              f"{data['panel_mass_kg']['measured']} kg, from mu: {data['panel_mass_kg']['from_mass_ratio']} kg)")
+        print("| mode | measured [Hz] | Yates FE [Hz] | vscl_rig [Hz] | vs measured | vs Yates FE |")
+        print("|---|---|---|---|---|---|")
+        chars = sm.mode_character()
+        for i in range(n):
+            f = sm.frequencies_hz[i]
+            print(f"| {i + 1} {chars[i]} | {measured[i]:.2f} | {yates_fe[i]:.2f} | {f:.2f} | "
+                  f"{100 * (f / measured[i] - 1):+.1f} % | {100 * (f / yates_fe[i] - 1):+.1f} % |")
 
     omega_alpha = data["reference"]["omega_alpha_rad_s"]
     boxes_list = [tuple(int(v) for v in b.split("x")) for b in args.boxes.split(",")]
     machs = None if args.mach is None else [float(m) for m in args.mach.split(",")]
     results = {"frequencies_hz": sm.frequencies_hz.tolist(), "mass_kg": mass, "flutter": [],
-               "flutter_frequencies": "measured" if args.measured_frequencies else "model"}
+               "flutter_frequencies": "measured" if args.measured_frequencies else "model",
+               "modes": "report FE" if args.yates_modes else "plate"}
     air_scale = 1.0
     if args.matched_mass_ratio:
         air_scale = mass / data["panel_mass_kg"]["from_mass_ratio"]

@@ -10,10 +10,11 @@ import math
 
 import numpy as np
 import pytest
-from conftest import PLATES, load_validation, print_table
+from conftest import PLATES, load_validation, print_table, validation_dir
 
 from vscl_rig.model.config import load_plate_config
-from vscl_rig.model.structure.assembly import build_structural_model, plate_mass_kg
+from vscl_rig.model.structure.assembly import N_DOF_NODE, W, build_structural_model, plate_mass_kg
+from vscl_rig.model.structure.modal_data import load_modal_data
 from vscl_rig.model.studies.wind_tunnel import (
     TunnelPoint,
     compare_flutter,
@@ -24,6 +25,7 @@ from vscl_rig.model.studies.wind_tunnel import (
 DATA = "agard445_6.json"
 FLAAP = "agard445_6_flaap_flutter.json"
 ISU = "agard445_6_isu_mystran_modes.json"
+YATES_MODES = "agard445_6_yates_modes.json"
 
 
 @pytest.fixture(scope="module")
@@ -44,6 +46,12 @@ def config():
 @pytest.fixture(scope="module")
 def model(config):
     return build_structural_model(config)
+
+
+@pytest.fixture(scope="module")
+def yates_modes(config):
+    """The report's FE modes (frequencies, shapes, generalised masses) on the shipped config's planform."""
+    return load_modal_data(validation_dir() / YATES_MODES, config)
 
 
 def _point(row) -> TunnelPoint:
@@ -266,3 +274,45 @@ def test_flutter_against_flaap_at_its_discretisation(data, flaap, config, model)
     # 0.9 % and second torsion 1.8 % above ours, and a different box layout/spline at the same box count (at these
     # coarse boxes 8x8 -> 12x12 moves the index 1.2 %)
     assert worst < 0.02, worst
+
+
+def test_the_reports_modes_are_yates_fe_modes_in_si_units(data, model, yates_modes):
+    """The modal file's frequencies are Yates's calculated ones; its shapes are those of the plate's first
+    bending, first torsion, second bending and second torsion; its units are SI (kg, m). The last is not stated
+    in the file: it follows from the modal masses of its shapes on our plate's mass matrix (an independent
+    model of the same wing), which must be the file's times plate mass / model mass."""
+    raw = load_validation(YATES_MODES)
+    yates_fe = np.array(data["natural_frequencies_hz"]["yates_fe_calculated"][:4])
+    # the file's stiffnesses carry 4-5 digits: its frequencies agree with the report's table to 0.01 %
+    assert np.abs(yates_modes.frequencies_hz / yates_fe - 1).max() < 1e-4
+    from vscl_rig.model.aero.spline import infinite_plate_spline
+
+    w_file = np.array([m["w_m"] for m in raw["modes"]]).T
+    m_file = np.array([m["generalized_mass_kg"] for m in raw["modes"]])
+    full = np.zeros((model.n_dof, 4))
+    full[W::N_DOF_NODE] = infinite_plate_spline(yates_modes.nodes_xy, model.nodes_xy) @ w_file
+    phi = full[model.free_dofs]
+    gen = phi.T @ (model.M @ phi)
+    ratio = np.diag(gen) / m_file
+    mass_ratio = plate_mass_kg(model.config, model.mesh) / data["panel_mass_kg"]["from_mass_ratio"]
+    mac = (phi.T @ (model.M @ model.phi_free[:, :4])) ** 2 / np.diag(gen)[:, None]  # plate modes mass-normalised
+    coupling = np.abs(gen - np.diag(np.diag(gen))) / np.sqrt(np.outer(np.diag(gen), np.diag(gen)))
+    print_table("AGARD 445.6: the report's FE modes on the plate's mass matrix",
+                ["mode", "f file", "f Yates", "M plate/file", "MAC"],
+                [[i + 1, yates_modes.frequencies_hz[i], yates_fe[i], ratio[i], mac[i, i]] for i in range(4)])
+    # kg: the ratios lie within 5 % of the plate-to-model mass ratio 0.926 (0.89-0.94; the plate's mass is spread
+    # by the 65A004 thickness, the model's is not known point by point); in any other unit system they would be
+    # off by orders of magnitude (lbf s^2/in: x 175)
+    assert np.abs(ratio / mass_ratio - 1).max() < 0.05, (ratio, mass_ratio)
+    # the same four modes in the same order, and nearly orthogonal on the other model's mass matrix
+    assert np.all(np.diag(mac) > 0.97) and coupling.max() < 0.05, (np.diag(mac), coupling.max())
+
+
+def test_flutter_with_the_reports_modes_at_the_two_lowest_mach_numbers(data, config, yates_modes):
+    """The standard structural input for this wing: the report's own FE modes (frequencies, shapes and
+    generalised masses), splined onto our boxes; p-k at the report's Mach number and density, boxes 8x8 and
+    12x12 extrapolated to converged (docs/agard445.md checks the extrapolation against 16x16 and 20x20)."""
+    rows, rel = _flutter_table(data, config, yates_modes, (0.499, 0.678), [(8, 8), (12, 12)], None)
+    print_table("AGARD 445.6 flutter with the report's FE modes", ["Mach", "boxes", "FSI exp", "FSI ours", "err %",
+                                                                  "wf/wa exp", "wf/wa ours"], rows)
+    assert all(abs(e) < 0.05 for e in rel.values()), rel  # the issue's target

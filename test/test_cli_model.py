@@ -65,3 +65,34 @@ def test_bad_arguments_one_line_exit_2(tmp_path):
         assert proc.returncode == 2, (args, proc.stderr)
         assert "Traceback" not in proc.stderr
         assert len(proc.stderr.strip().splitlines()) == 1, proc.stderr
+
+
+def test_flutter_on_given_modes(tmp_path):
+    """`flutter --modal-data`: the AGARD 445.6 wing on the report's FE modes, through the CLI, as the core
+    computes it; bad input is one line and exit 2."""
+    import numpy as np
+
+    from vscl_rig.model.aeroelastic.flutter import flutter_analysis
+    from vscl_rig.model.config import load_plate_config
+    from vscl_rig.model.structure.modal_data import load_modal_data
+
+    modes = REPO / "test/data/agard445_6_yates_modes.json"
+    args = ["flutter", "agard445_weakened", "--modal-data", str(modes), "--mach", "0.499", "--density", "0.42776",
+            "--boxes", "8x8", "--speeds", "100:300:5", "--modes", "3"]
+    proc = _cli(*args, "--json", "--plot", str(tmp_path / "plots"))
+    assert proc.returncode == 0, proc.stderr
+    res = json.loads(proc.stdout)
+    assert res["modal_data"]["modes"] == 3 and res["modal_data"]["points"] == 121
+    assert "Yates" in res["modal_data"]["source"] and len(res["frequencies_hz"]) == 3
+    config = load_plate_config(REPO / "config/plates/agard445_weakened.yaml")
+    api = flutter_analysis(config, np.arange(100.0, 300.0 + 1e-9, 5.0), mach=0.499, rho=0.42776, boxes=(8, 8),
+                           structural_model=load_modal_data(modes, config).truncated(3))
+    assert abs(res["flutter_speed_m_s"] - api.result.lowest_crossing().speed_m_s) < 1e-6
+    assert sorted(p.name for p in (tmp_path / "plots").iterdir()) == ["vf.png", "vg.png"]
+    for extra, message in ((["--spline", "fe"], "--spline fe: given modes have no element shape functions"),
+                           (["--modes", "9"], "modes: 9 asked, the modal data have 4")):
+        bad = _cli(*[a for a in args if a not in ("--modes", "3")], *extra)
+        assert bad.returncode == 2 and message in bad.stderr and "Traceback" not in bad.stderr, bad.stderr
+    other = _cli("flutter", "bkwd1", "--modal-data", str(modes))
+    assert other.returncode == 2 and "outside the planform of bkwd1" in other.stderr
+    assert len(other.stderr.strip().splitlines()) == 1

@@ -52,6 +52,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                         "or Rodden 1998 quartic")
     p.add_argument("--spline", choices=["fe", "ips"], default=None,
                    help="mode-shape interpolation to the boxes: exact FE (default) or infinite-plate spline")
+    p.add_argument("--modal-data", default=None, metavar="FILE.json",
+                   help="fly these modes (another code's FE modes or a vibration test: frequencies, shapes, "
+                        "generalised masses; format in docs/spec.md section 3) instead of the plate's own; the "
+                        "config still gives the planform, the aerodynamics and the reference chord")
     p.add_argument("--no-cache", action="store_true", help="do not read or write the Qhh cache")
     p.add_argument("--out", default=None, metavar="DIR",
                    help="save the V-g-f tables (vgf_mode<i>.csv) and flutter.json to DIR")
@@ -148,8 +152,13 @@ def run(args: argparse.Namespace) -> int:
     config = plate_config(args)
     speeds, auto, boxes = _checked_arguments(args, config)
     quiet = args.quiet
+    given = _given_modes(args, config)
     common = dict(n_modes=args.modes, mach=args.mach, rho=args.density, damping_g=_parse_damping(args.damping),
                   method=args.dlm_method, spline=args.spline, use_cache=not args.no_cache, kernel=args.kernel)
+    if given is not None:
+        common["structural_model"] = given
+        progress(f"modes from {args.modal_data}: {given.n_modes} modes at {given.nodes_xy.shape[0]} points "
+                 f"({given.source})", quiet)
     convergence = None
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", ExtrapolationWarning)
@@ -167,6 +176,9 @@ def run(args: argparse.Namespace) -> int:
     progress(f"structure {t['structure_s']:.2f} s, Qhh {t['qhh_s']:.2f} s"
              f"{' (cache)' if analysis.gaf.from_cache else ''}, p-k {t['pk_s']:.2f} s", quiet)
     extra = {}
+    if given is not None:
+        extra["modal_data"] = {"file": str(args.modal_data), "source": given.source, "modes": given.n_modes,
+                               "points": int(given.nodes_xy.shape[0]), "spline": "ips"}
     if convergence is not None:
         extra["mesh_convergence"] = convergence.as_dict()
     if args.plot:
@@ -182,6 +194,18 @@ def run(args: argparse.Namespace) -> int:
     if convergence is not None:
         _print_convergence(convergence)
     return 0
+
+
+def _given_modes(args: argparse.Namespace, config):
+    """The modes of ``--modal-data`` (truncated to ``--modes``), None without it; checked before any work."""
+    if args.modal_data is None:
+        return None
+    from vscl_rig.model.structure.modal_data import load_modal_data
+
+    if args.spline == "fe":
+        raise InputError("--spline fe: given modes have no element shape functions; they are splined with 'ips'")
+    given = load_modal_data(args.modal_data, config)
+    return given if args.modes is None else given.truncated(args.modes)
 
 
 def _checked_arguments(args: argparse.Namespace, config) -> tuple[np.ndarray, bool, tuple[int, int] | None]:
@@ -215,6 +239,8 @@ def _write_plots(analysis, name: str, out: Path) -> dict[str, str]:
     out.mkdir(parents=True, exist_ok=True)
     plots = {"vg": str(plot_vg(analysis.result, out / "vg.png", f"{name}: V-g")),
              "vf": str(plot_vf(analysis.result, out / "vf.png", f"{name}: V-f"))}
+    if not hasattr(analysis.structural_model, "mesh"):  # --modal-data: no plate mesh to draw a shape on
+        return plots
     for i, c in enumerate(analysis.result.crossings):
         plot_name = f"{c.type}_mode{c.mode}_{i + 1}"
         plots[plot_name] = str(plot_flutter_mode(analysis.structural_model, c, out / f"{plot_name}.png"))

@@ -1,0 +1,193 @@
+"""Modes given from outside the plate model (vscl_rig.model.structure.modal_data): flutter on them, the file
+formats, and the errors for bad input."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from conftest import PLATES
+
+from vscl_rig.errors import ConfigError
+from vscl_rig.model.aeroelastic.flutter import flutter_analysis
+from vscl_rig.model.config import load_plate_config, plate_config_from_dict
+from vscl_rig.model.structure.assembly import build_structural_model
+from vscl_rig.model.structure.modal_data import (
+    load_modal_data,
+    modal_data,
+    modal_data_from_mbdyn,
+    read_mbdyn_fem,
+)
+
+
+@pytest.fixture(scope="module")
+def cranked():
+    """A plate beyond the shipped ones: two stacked quadrilaterals, coarse enough for quick modes."""
+    data = load_plate_config(PLATES / "swept30_bkwd.yaml").model_dump(mode="json")
+    data["name"] = "cranked_test"
+    data["planform"] = {"kind": "cranked", "segments": [
+        {"corners_xy_m": [[0.0, 0.0], [0.4, 0.0], [0.45, 0.3], [0.1, 0.3]]},
+        {"corners_xy_m": [[0.1, 0.3], [0.45, 0.3], [0.55, 0.5], [0.3, 0.5]]},
+    ]}
+    data["aero"]["reference_chord_m"] = 0.4
+    data["mesh"] = {"nx": 6, "ny": 6}
+    data["modes"] = 4
+    return plate_config_from_dict(data)
+
+
+@pytest.fixture(scope="module")
+def model(cranked):
+    return build_structural_model(cranked)
+
+
+def _subset(model, every: int = 2):
+    """Every ``every``-th node of the plate, as another code would give its modes: on fewer points."""
+    return np.arange(0, model.nodes_xy.shape[0], every)
+
+
+def test_flutter_on_given_modes_matches_the_plates_own(cranked, model):
+    """The plate's own modes, handed over as external data on half its nodes with another normalisation
+    (x 0.01 m, so generalised masses 1e-4 kg), flutter like the plate itself: the external path (infinite-plate
+    spline from scattered points, generalised masses) against the FE path (element shape functions)."""
+    keep = _subset(model)
+    scale = 0.01
+    data = modal_data(cranked, model.nodes_xy[keep], scale * model.mode_w[keep], model.frequencies_hz,
+                      generalized_mass_kg=np.full(model.n_modes, scale**2), source="the plate's own modes")
+    assert np.allclose(data.mode_w, model.mode_w[keep]) and np.allclose(data.modal_stiffness, model.modal_stiffness)
+    speeds = np.arange(20.0, 300.0, 2.0)
+    ours = flutter_analysis(cranked, speeds, structural_model=model, boxes=(8, 8)).result.lowest_crossing()
+    given = flutter_analysis(cranked, speeds, structural_model=data, boxes=(8, 8)).result.lowest_crossing()
+    assert ours is not None and given is not None
+    print(f"\nown modes {ours.type} {ours.speed_m_s:.2f} m/s {ours.frequency_hz:.2f} Hz; given on "
+          f"{keep.size} of {model.nodes_xy.shape[0]} nodes: {given.type} {given.speed_m_s:.2f} m/s "
+          f"{given.frequency_hz:.2f} Hz")
+    # the spline differs from the element interpolation by up to a few % in the slopes on coarse meshes
+    # (test_aero_spline: 3.7 % of the peak on 6x12); the crossing moves much less than the slopes
+    assert given.type == ours.type and abs(given.speed_m_s / ours.speed_m_s - 1) < 0.03
+    assert abs(given.frequency_hz / ours.frequency_hz - 1) < 0.03
+
+
+def test_truncated_and_frequency_replacement(cranked, model):
+    import dataclasses
+
+    from vscl_rig.model.studies.wind_tunnel import with_frequencies
+
+    data = modal_data(cranked, model.nodes_xy, model.mode_w, model.frequencies_hz)
+    two = data.truncated(2)
+    assert two.n_modes == 2 and two.mode_w.shape == (model.nodes_xy.shape[0], 2)
+    moved = with_frequencies(data, 1.1 * data.frequencies_hz)
+    assert np.allclose(moved.frequencies_hz, 1.1 * model.frequencies_hz) and moved.mode_w is data.mode_w
+    assert dataclasses.is_dataclass(moved)
+    with pytest.raises(ConfigError, match="modes: 5 asked, the modal data have 4"):
+        data.truncated(5)
+
+
+def _json_file(tmp_path, model, keep, **changes):
+    raw = {"source": "test", "nodes_xy_m": model.nodes_xy[keep].tolist(),
+           "modes": [{"frequency_hz": float(f), "generalized_mass_kg": 1.0, "w_m": model.mode_w[keep, i].tolist()}
+                     for i, f in enumerate(model.frequencies_hz)]}
+    for key, value in changes.items():
+        if key.startswith("mode0_"):
+            raw["modes"][0][key[6:]] = value
+        else:
+            raw[key] = value
+    path = tmp_path / "modes.json"
+    path.write_text(json.dumps(raw))
+    return path
+
+
+def test_json_file_round_trip(tmp_path, cranked, model):
+    keep = _subset(model)
+    data = load_modal_data(_json_file(tmp_path, model, keep), cranked)
+    assert data.source == "test" and data.n_modes == model.n_modes
+    assert np.allclose(data.mode_w, model.mode_w[keep]) and np.allclose(data.nodes_xy, model.nodes_xy[keep])
+
+
+@pytest.mark.parametrize("changes, message", [
+    ({"mode0_frequency_hz": 0.0}, r"modes\[0\]\.frequency_hz = 0\.0: must be a positive number"),
+    ({"mode0_generalized_mass_kg": -1.0}, r"modes\[0\]\.generalized_mass_kg = -1\.0: must be a positive number"),
+    ({"mode0_w_m": [0.0] * 3}, r"modes\[0\]\.w_m must list w at every one of the \d+ nodes, got 3"),
+    ({"mode0_w_m": "nan"}, r"modes\[0\]\.w_m must list w at every one of the \d+ nodes, got str"),
+    ({"mode0_frequency_hz": "fast"}, r"must be numbers"),
+    ({"nodes_xy_m": [[0.0, 0.0], [1.0, 0.0]]}, r"modes\[0\]\.w_m must list w at every one of the 2 nodes"),
+    ({"modes": []}, r"modes must be a non-empty list"),
+])
+def test_json_file_errors_name_the_field(tmp_path, cranked, model, changes, message):
+    keep = _subset(model)
+    with pytest.raises(ConfigError, match=message):
+        load_modal_data(_json_file(tmp_path, model, keep, **changes), cranked)
+
+
+def test_bad_arrays_name_the_offending_value(cranked, model):
+    xy, w, f = model.nodes_xy.copy(), model.mode_w.copy(), model.frequencies_hz
+    bad = w.copy()
+    bad[7, 1] = np.nan
+    with pytest.raises(ConfigError, match=r"w_m\[7, 1\] = nan: not a finite number"):
+        modal_data(cranked, xy, bad, f)
+    twice = xy.copy()
+    twice[5] = twice[3]
+    with pytest.raises(ConfigError, match=r"nodes 3 and 5 are both at"):
+        modal_data(cranked, twice, w, f)
+    outside = xy.copy()
+    outside[4] = [2.0, 0.25]
+    with pytest.raises(ConfigError, match=r"node 4 at \[2\.0, 0\.25\] m is .* outside the planform of cranked_test"):
+        modal_data(cranked, outside, w, f)
+    zero = w.copy()
+    zero[:, 2] = 0.0
+    with pytest.raises(ConfigError, match=r"modes\[2\]\.w_m is zero at every node"):
+        modal_data(cranked, xy, zero, f)
+    with pytest.raises(ConfigError, match="all 4 nodes lie on one line"):
+        modal_data(cranked, [[0.1, 0.1], [0.2, 0.1], [0.3, 0.1], [0.35, 0.1]], np.ones((4, 1)), [10.0])
+
+
+def test_unreadable_files(tmp_path, cranked):
+    with pytest.raises(ConfigError, match="cannot be read"):
+        load_modal_data(tmp_path / "missing.json", cranked)
+    broken = tmp_path / "broken.json"
+    broken.write_text("{not json")
+    with pytest.raises(ConfigError, match=r"not JSON \(line 1"):
+        load_modal_data(broken, cranked)
+    with pytest.raises(ConfigError, match="missing field 'modes'"):
+        broken.write_text(json.dumps({"nodes_xy_m": []}))
+        load_modal_data(broken, cranked)
+
+
+def _fem_text(xy, shapes, masses, stiffnesses, extra_nodes=0) -> str:
+    """An MBDyn modal data file (the records a flutter analysis reads) in the layout MBDyn's tests use."""
+    n_nodes, n_modes = xy.shape[0], shapes.shape[1]
+    lines = ["** MBDyn MODAL DATA FILE: test", "** RECORD GROUP 1, HEADER",
+             f"      REV0 {n_nodes + extra_nodes} {n_modes} 0 0 0", "**", "** RECORD GROUP 2, FINITE ELEMENT NODE LIST"]
+    labels = list(range(1, n_nodes + 1 + extra_nodes))
+    lines += [" ".join(str(v) for v in labels[i:i + 6]) for i in range(0, len(labels), 6)]
+    for group, column in ((5, 0), (6, 1)):
+        lines += ["**", f"** RECORD GROUP {group}, NODAL {'XY'[column]} COORDINATES"]
+        lines += [f" {v:.6f}" for v in xy[:, column]]
+    lines += ["**", "** RECORD GROUP 7, NODAL Z COORDINATES"] + [" 0.000000"] * n_nodes
+    lines += ["**", "** RECORD GROUP 8, MODE SHAPES"]
+    for k in range(n_modes):
+        lines.append(f"**    NORMAL MODE SHAPE #  {k + 1}")
+        lines += [f"0 0 {shapes[i, k]:.9e} 0 0 0" for i in range(n_nodes)]
+    for group, diag in ((9, masses), (10, stiffnesses)):
+        lines += ["**", f"** RECORD GROUP {group}, MODAL {'MASS' if group == 9 else 'STIFFNESS'} MATRIX"]
+        lines += [" ".join(f"{diag[i] if i == j else 0.0:.9e}" for j in range(n_modes)) for i in range(n_modes)]
+    return "\n".join(lines) + "\n"
+
+
+def test_mbdyn_modal_file(tmp_path, cranked, model):
+    keep = _subset(model)
+    masses = np.array([4e-4, 2.5e-5, 2.5e-5, 2.5e-5])
+    stiffnesses = masses * model.omega_rad_s**2
+    path = tmp_path / "plate.fem"
+    path.write_text(_fem_text(model.nodes_xy[keep], model.mode_w[keep] * np.sqrt(masses), masses, stiffnesses))
+    fem = read_mbdyn_fem(path)
+    assert fem.shapes.shape == (keep.size, 6, 4) and np.allclose(fem.frequencies_hz, model.frequencies_hz, rtol=1e-8)
+    data = modal_data_from_mbdyn(fem, cranked, source="plate.fem")
+    assert np.allclose(data.mode_w, model.mode_w[keep], rtol=1e-6, atol=1e-9 * np.abs(model.mode_w).max())
+    # a header that promises more nodes than the records hold
+    path.write_text(_fem_text(model.nodes_xy[keep], model.mode_w[keep], masses, stiffnesses, extra_nodes=2))
+    with pytest.raises(ConfigError, match=r"coordinates \(groups 5-7\) has \d+ values, the header"):
+        read_mbdyn_fem(path)
+    path.write_text("** nothing here\n")
+    with pytest.raises(ConfigError, match="record group 1 is missing"):
+        read_mbdyn_fem(path)
