@@ -54,8 +54,10 @@ def main() -> None:
                         help="flutter with the measured natural frequencies (the model's mode shapes kept)")
     parser.add_argument("--kernel", choices=["fast", "panelaero"], default=None,
                         help="who evaluates the DLM influence matrices (default: the config's)")
-    parser.add_argument("--constants", choices=["config", "yates1987"], default="config",
-                        help="material constants: the config's, or the report's E, G, nu (data file) as E1 = E2 = E")
+    parser.add_argument("--constants", choices=["config", "yates1987", "yates1987-e2"], default="config",
+                        help="material constants: the config's; the report's E, G, nu (data file) as E1 = E2 = E; "
+                             "or (yates1987-e2) the report's E as E1 and G as G12 = G13 = G23, with the config's "
+                             "E2, which the report does not give")
     parser.add_argument("--density-from-mass", action="store_true",
                         help="scale the density so that the plate weighs the measured panel mass (data file)")
     parser.add_argument("--matched-mass-ratio", action="store_true",
@@ -72,8 +74,9 @@ def main() -> None:
     data = json.loads(Path(args.data).read_text())
     config = load_plate_config(args.plate)
     mesh = tuple(int(v) for v in args.mesh.split("x")) if args.mesh else None
-    if args.constants == "yates1987":
-        config = with_report_constants(config, data["material_equivalent_plate"]["yates_report_constants"])
+    if args.constants != "config":
+        config = with_report_constants(config, data["material_equivalent_plate"]["yates_report_constants"],
+                                       keep_e2=args.constants == "yates1987-e2")
     if args.density_from_mass:
         config = with_density_for_mass(config, data["panel_mass_kg"]["measured"], mesh)
     measured = np.array(data["natural_frequencies_hz"]["measured"])
@@ -165,11 +168,12 @@ def _with_materials(config: PlateConfig, update) -> PlateConfig:
     return plate_config_from_dict(d, "<agard445 variant>")
 
 
-def with_report_constants(config: PlateConfig, constants: dict) -> PlateConfig:
-    """The report's E, G, nu on every orthotropic material as E1 = E2 = E, G12 = G13 = G23 = G (density kept)."""
+def with_report_constants(config: PlateConfig, constants: dict, keep_e2: bool = False) -> PlateConfig:
+    """The report's E, G, nu on every orthotropic material as E1 = E2 = E, G12 = G13 = G23 = G (density kept);
+    with ``keep_e2`` the material's own E2 instead of E (the report gives no chordwise modulus)."""
     e, g, nu = constants["E_Pa"], constants["G_Pa"], constants["nu"]
-    return _with_materials(config, lambda m: {"E1_Pa": e, "E2_Pa": e, "nu12": nu, "G12_Pa": g, "G13_Pa": g,
-                                              "G23_Pa": g})
+    return _with_materials(config, lambda m: {"E1_Pa": e, "E2_Pa": m["E2_Pa"] if keep_e2 else e, "nu12": nu,
+                                              "G12_Pa": g, "G13_Pa": g, "G23_Pa": g})
 
 
 def with_density_for_mass(config: PlateConfig, mass_kg: float, mesh=None) -> PlateConfig:
