@@ -12,9 +12,12 @@ Supersonic points are listed without a result (the doublet-lattice method is sub
 Traced alternatives to the shipped inputs (docs/agard445.md, "Traced alternatives"): ``--constants yates1987``
 puts the report's own material constants (E, G, nu of the data file, as E1 = E2 = E) on the plate,
 ``--density-from-mass`` scales the density so that the plate weighs the measured panel mass.
-``--matched-mass-ratio`` instead scales the air density of every test point by plate mass / test panel mass (the
-mass behind the tabulated mass ratios), so that the plate flutters at the test's mass ratio, as FLAAP's published
-comparison does (docs/agard445.md, "Other codes for the same wing").
+``--yates-modes`` flies the report's own finite-element modes (frequencies, shapes and generalised masses of
+test/data/agard445_6_yates_modes.json) instead of the plate's, the standard structural input for this wing
+(docs/agard445.md, "Flutter with the report's modes"); with ``--measured-frequencies`` their frequencies are
+replaced by the measured ones. ``--matched-mass-ratio`` instead scales the air density of every test point by
+plate mass / test panel mass (the mass behind the tabulated mass ratios), so that the plate flutters at the
+test's mass ratio, as FLAAP's published comparison does (docs/agard445.md, "Other codes for the same wing").
 """
 
 from __future__ import annotations
@@ -31,6 +34,7 @@ sys.path.insert(0, str(REPO))
 
 from vscl_rig.model.config import PlateConfig, load_plate_config, plate_config_from_dict  # noqa: E402
 from vscl_rig.model.structure.assembly import build_structural_model, plate_mass_kg  # noqa: E402
+from vscl_rig.model.structure.modal_data import load_modal_data  # noqa: E402
 from vscl_rig.model.studies.wind_tunnel import (  # noqa: E402
     TunnelPoint,
     compare_flutter,
@@ -50,42 +54,65 @@ def main() -> None:
                         help="flutter with the measured natural frequencies (the model's mode shapes kept)")
     parser.add_argument("--kernel", choices=["fast", "panelaero"], default=None,
                         help="who evaluates the DLM influence matrices (default: the config's)")
-    parser.add_argument("--constants", choices=["config", "yates1987"], default="config",
-                        help="material constants: the config's, or the report's E, G, nu (data file) as E1 = E2 = E")
+    parser.add_argument("--constants", choices=["config", "yates1987", "yates1987-e2"], default="config",
+                        help="material constants: the config's; the report's E, G, nu (data file) as E1 = E2 = E; "
+                             "or (yates1987-e2) the report's E as E1 and G as G12 = G13 = G23, with the config's "
+                             "E2, which the report does not give")
     parser.add_argument("--density-from-mass", action="store_true",
                         help="scale the density so that the plate weighs the measured panel mass (data file)")
     parser.add_argument("--matched-mass-ratio", action="store_true",
                         help="air density x plate mass / test panel mass (data file), i.e. the test's mass ratio")
+    parser.add_argument("--yates-modes", action="store_true",
+                        help="flutter with the report's FE modes (test/data/agard445_6_yates_modes.json), "
+                             "not the plate's")
     parser.add_argument("--json", default=None, help="write the results to this JSON file")
     args = parser.parse_args()
 
+    if args.yates_modes and (args.constants != "config" or args.density_from_mass or args.mesh):
+        parser.error("--yates-modes replaces the plate's structure: --constants, --density-from-mass and --mesh "
+                     "do not apply to it")
     data = json.loads(Path(args.data).read_text())
     config = load_plate_config(args.plate)
     mesh = tuple(int(v) for v in args.mesh.split("x")) if args.mesh else None
-    if args.constants == "yates1987":
-        config = with_report_constants(config, data["material_equivalent_plate"]["yates_report_constants"])
+    if args.constants != "config":
+        config = with_report_constants(config, data["material_equivalent_plate"]["yates_report_constants"],
+                                       keep_e2=args.constants == "yates1987-e2")
     if args.density_from_mass:
         config = with_density_for_mass(config, data["panel_mass_kg"]["measured"], mesh)
-    sm = build_structural_model(config, n_modes=args.modes, mesh=mesh)
     measured = np.array(data["natural_frequencies_hz"]["measured"])
     yates_fe = np.array(data["natural_frequencies_hz"]["yates_fe_calculated"])
-    n = min(4, sm.n_modes)
-    mass = plate_mass_kg(sm.config, sm.mesh)
-    print(f"structural mesh {sm.mesh.nx}x{sum(sm.mesh.ny_per_segment)}, plate mass {mass:.4f} kg "
-          f"(measured {data['panel_mass_kg']['measured']} kg, from mu: {data['panel_mass_kg']['from_mass_ratio']} kg)")
-    print("| mode | measured [Hz] | Yates FE [Hz] | vscl_rig [Hz] | vs measured | vs Yates FE |")
-    print("|---|---|---|---|---|---|")
-    chars = sm.mode_character()
-    for i in range(n):
-        f = sm.frequencies_hz[i]
-        print(f"| {i + 1} {chars[i]} | {measured[i]:.2f} | {yates_fe[i]:.2f} | {f:.2f} | "
-              f"{100 * (f / measured[i] - 1):+.1f} % | {100 * (f / yates_fe[i] - 1):+.1f} % |")
+    if args.yates_modes:
+        sm = load_modal_data(REPO / "test/data/agard445_6_yates_modes.json", config)
+        if args.modes is not None:
+            sm = sm.truncated(args.modes)
+        n = min(4, sm.n_modes)
+        mass = data["panel_mass_kg"]["from_mass_ratio"]  # the report's modes are those of the tested model
+        print(f"the report's FE modes ({sm.source})")
+        print("| mode | measured [Hz] | report's FE modes [Hz] | vs measured |")
+        print("|---|---|---|---|")
+        for i in range(n):
+            f = sm.frequencies_hz[i]
+            print(f"| {i + 1} | {measured[i]:.2f} | {f:.4f} | {100 * (f / measured[i] - 1):+.1f} % |")
+    else:
+        sm = build_structural_model(config, n_modes=args.modes, mesh=mesh)
+        n = min(4, sm.n_modes)
+        mass = plate_mass_kg(sm.config, sm.mesh)
+        print(f"structural mesh {sm.mesh.nx}x{sum(sm.mesh.ny_per_segment)}, plate mass {mass:.4f} kg (measured "
+              f"{data['panel_mass_kg']['measured']} kg, from mu: {data['panel_mass_kg']['from_mass_ratio']} kg)")
+        print("| mode | measured [Hz] | Yates FE [Hz] | vscl_rig [Hz] | vs measured | vs Yates FE |")
+        print("|---|---|---|---|---|---|")
+        chars = sm.mode_character()
+        for i in range(n):
+            f = sm.frequencies_hz[i]
+            print(f"| {i + 1} {chars[i]} | {measured[i]:.2f} | {yates_fe[i]:.2f} | {f:.2f} | "
+                  f"{100 * (f / measured[i] - 1):+.1f} % | {100 * (f / yates_fe[i] - 1):+.1f} % |")
 
     omega_alpha = data["reference"]["omega_alpha_rad_s"]
     boxes_list = [tuple(int(v) for v in b.split("x")) for b in args.boxes.split(",")]
     machs = None if args.mach is None else [float(m) for m in args.mach.split(",")]
     results = {"frequencies_hz": sm.frequencies_hz.tolist(), "mass_kg": mass, "flutter": [],
-               "flutter_frequencies": "measured" if args.measured_frequencies else "model"}
+               "flutter_frequencies": "measured" if args.measured_frequencies else "model",
+               "modes": "report FE" if args.yates_modes else "plate"}
     air_scale = 1.0
     if args.matched_mass_ratio:
         air_scale = mass / data["panel_mass_kg"]["from_mass_ratio"]
@@ -141,11 +168,12 @@ def _with_materials(config: PlateConfig, update) -> PlateConfig:
     return plate_config_from_dict(d, "<agard445 variant>")
 
 
-def with_report_constants(config: PlateConfig, constants: dict) -> PlateConfig:
-    """The report's E, G, nu on every orthotropic material as E1 = E2 = E, G12 = G13 = G23 = G (density kept)."""
+def with_report_constants(config: PlateConfig, constants: dict, keep_e2: bool = False) -> PlateConfig:
+    """The report's E, G, nu on every orthotropic material as E1 = E2 = E, G12 = G13 = G23 = G (density kept);
+    with ``keep_e2`` the material's own E2 instead of E (the report gives no chordwise modulus)."""
     e, g, nu = constants["E_Pa"], constants["G_Pa"], constants["nu"]
-    return _with_materials(config, lambda m: {"E1_Pa": e, "E2_Pa": e, "nu12": nu, "G12_Pa": g, "G13_Pa": g,
-                                              "G23_Pa": g})
+    return _with_materials(config, lambda m: {"E1_Pa": e, "E2_Pa": m["E2_Pa"] if keep_e2 else e, "nu12": nu,
+                                              "G12_Pa": g, "G13_Pa": g, "G23_Pa": g})
 
 
 def with_density_for_mass(config: PlateConfig, mass_kg: float, mesh=None) -> PlateConfig:
