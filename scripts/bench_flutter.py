@@ -93,7 +93,9 @@ def profile(args) -> None:
     print(f"  panelaero DLM, one k                             {t}  "
           f"({t.wall / nb**2 * 1e9:.0f} ns per box pair)")
     stats = pstats.Stats(prof)
-    rows = sorted(((v[3], f"{Path(k[0]).name}:{k[2]}") for k, v in stats.stats.items()), reverse=True)
+    # Stats.stats, the raw {(file, line, function): (cc, nc, tt, ct, callers)}, is not in typeshed
+    raw = stats.stats  # type: ignore[attr-defined]
+    rows = sorted(((v[3], f"{Path(k[0]).name}:{k[2]}") for k, v in raw.items()), reverse=True)
     total = rows[0][0] if rows else 1.0
     for cum, name in rows[1:7]:
         print(f"      {name:42s} {cum:6.2f} s cumulative ({100 * cum / total:3.0f} %)")
@@ -307,6 +309,8 @@ def kernel_before_after(args) -> None:
         path = Path(folder) / "dlm_fast_before.py"
         path.write_text(source.stdout)
         spec = importlib.util.spec_from_file_location("dlm_fast_before", path)
+        if spec is None or spec.loader is None:
+            raise SystemExit(f"[5] kernel before/after: cannot load {path} as a module")
         before = importlib.util.module_from_spec(spec)
         spec.loader.exec_module(before)
         config, _ = _model(REPO / "config/plates/bkwd1.yaml")

@@ -61,18 +61,19 @@ class FoxgloveSubscriber:
 
     async def _main(self) -> None:
         from websockets.asyncio.client import connect
+        from websockets.typing import Subprotocol
 
         end = time.monotonic() + 60
         while True:
             try:
-                ws = await connect(self.url, subprotocols=["foxglove.sdk.v1", "foxglove.websocket.v1"],
-                                   max_size=2**24)
+                ws = await connect(self.url, max_size=2**24,
+                                   subprotocols=[Subprotocol("foxglove.sdk.v1"), Subprotocol("foxglove.websocket.v1")])
                 break
             except OSError:
                 if time.monotonic() > end:
                     raise
                 await asyncio.sleep(0.2)
-        subscribed = set()
+        subscribed: set[int] = set()
         while not self._stop.is_set():
             try:
                 raw = await asyncio.wait_for(ws.recv(), 0.2)
@@ -104,7 +105,10 @@ class ConsolePage:
         from selenium.webdriver.chrome.service import Service
 
         options = webdriver.ChromeOptions()
-        options.binary_location = shutil.which("chromium")
+        chromium = shutil.which("chromium")
+        if chromium is None:
+            raise SystemExit("console: chromium is not installed (Debian package chromium)")
+        options.binary_location = chromium
         for arg in ("--headless=new", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage",
                     "--window-size=1200,1000"):
             options.add_argument(arg)

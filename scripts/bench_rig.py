@@ -350,12 +350,15 @@ def run_flood(work: Path, rates: list[float], seconds: float, load: int, publish
     from vscl_rig.rig.launcher import AUTO_REAL_TIME_PRIORITY, child_environment, real_time_permitted, recorder_command
 
     priority = AUTO_REAL_TIME_PRIORITY - 1 if real_time_permitted() else 0
+    recorder = recorder_command()
+    if recorder is None:
+        raise SystemExit("flood: the recorder node (vscl_rig.rig.recorder_node) is not installed")
     rows = []
     busy = busy_processes(load)
     try:
         for rate in rates:
             bag = work / f"flood_{int(rate)}"
-            cmd = recorder_command() + ["--ros-args", "-p", f"output:={bag}", "-p", "topics:=[/plant/state]",
+            cmd = recorder + ["--ros-args", "-p", f"output:={bag}", "-p", "topics:=[/plant/state]",
                                         "-p", f"real_time_priority:={priority}"]
             log = work / f"flood_{int(rate)}.log"
             with open(log, "wb") as out:

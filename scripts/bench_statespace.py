@@ -38,7 +38,11 @@ def main() -> None:
         warm = time.perf_counter() - t0
     print(f"model file build: cold cache {cold:.2f} s, warm cache {warm:.2f} s "
           f"(qhh {report.timings_s.get('qhh_s', float('nan')):.2f} s warm)")
-    Ad, Bd = plant.discrete(1.1 * plant.flutter_speed_m_s, 1e-3)
+    flutter_m_s = plant.flutter_speed_m_s
+    if flutter_m_s is None:
+        raise SystemExit(f"{args.plate}: no flutter speed in the model's airspeed range (the step is timed at "
+                         "1.1 x the flutter speed)")
+    Ad, Bd = plant.discrete(1.1 * flutter_m_s, 1e-3)
     x = np.zeros(plant.n_states)
     u = np.zeros(Bd.shape[1])
     reps = 20000

@@ -25,6 +25,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 from vscl_rig.blas import limit_blas_threads
 
@@ -124,7 +125,7 @@ def main() -> None:
     args = parser.parse_args()
     limit_blas_threads(os.environ)
     plate = Path(args.plate)
-    report = {}
+    report: dict[str, Any] = {}
 
     print(f"[1] per-point flutter cost, {Path(plate).stem}, 10x10 boxes ({_load()})", file=sys.stderr)
     cost = per_point_cost(plate, args.repeats)
@@ -136,8 +137,8 @@ def main() -> None:
     print(f"  cold / warm AIC: {cost['cold']['wall_s'] / cost['warm_aic']['wall_s']:.2f} x; Qhh step "
           f"{cost['cold']['t_qhh_s'] / max(cost['warm_aic']['t_qhh_s'], 1e-9):.0f} x faster with warm AICs")
 
-    with tempfile.TemporaryDirectory() as tmp:
-        tmp = Path(tmp)
+    with tempfile.TemporaryDirectory() as tmp_dir:
+        tmp = Path(tmp_dir)
         os.environ["VSCL_RIG_CACHE"] = str(tmp / "cache")
         from vscl_rig.model.config import load_plate_config
         from vscl_rig.sweep.evaluate import evaluate_point
