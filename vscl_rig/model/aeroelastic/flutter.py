@@ -337,8 +337,9 @@ class PkSolver:
             worst = self.max_extrapolated_k
             if worst is None or _outside(self.gaf, k) > _outside(self.gaf, worst):
                 self.max_extrapolated_k = k
-        qi_over_k = self.gaf.qi_over_k(k, warn=False)[: self.n, : self.n]
-        return frozen_k_state_matrix(self.Lambda, self.qhh(k), V, k, self.rho, self.c_ref,
+        q = self.qhh(k)  # one spline evaluation: QI(k)/k from the same Qhh (its limit dQI/dk at k = 0)
+        qi_over_k = q.imag / k if k > 1e-9 else self.gaf.qi_over_k(k, warn=False)[: self.n, : self.n]
+        return frozen_k_state_matrix(self.Lambda, q, V, k, self.rho, self.c_ref,
                                      structural_damping=self.damping, qi_over_k=qi_over_k)
 
     def _candidates(self, A: np.ndarray):
