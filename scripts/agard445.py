@@ -15,7 +15,10 @@ puts the report's own material constants (E, G, nu of the data file, as E1 = E2 
 ``--yates-modes`` flies the report's own finite-element modes (frequencies, shapes and generalised masses of
 test/data/agard445_6_yates_modes.json) instead of the plate's, the standard structural input for this wing
 (docs/agard445.md, "Flutter with the report's modes"); with ``--measured-frequencies`` their frequencies are
-replaced by the measured ones. ``--matched-mass-ratio`` instead scales the air density of every test point by
+replaced by the measured ones. ``--identified`` fits E1, E2 and G12 of the plate to the measured frequencies
+after setting its density from the measured mass (model updating, vscl_rig.model.structure.updating): a
+calibration of the structure, whose flutter is then a prediction (docs/agard445.md, "A plate identified from the
+measured frequencies"). ``--matched-mass-ratio`` instead scales the air density of every test point by
 plate mass / test panel mass (the mass behind the tabulated mass ratios), so that the plate flutters at the
 test's mass ratio, as FLAAP's published comparison does (docs/agard445.md, "Other codes for the same wing").
 """
@@ -35,6 +38,7 @@ sys.path.insert(0, str(REPO))
 from vscl_rig.model.config import PlateConfig, load_plate_config, plate_config_from_dict  # noqa: E402
 from vscl_rig.model.structure.assembly import build_structural_model, plate_mass_kg  # noqa: E402
 from vscl_rig.model.structure.modal_data import load_modal_data  # noqa: E402
+from vscl_rig.model.structure.updating import fit_frequencies  # noqa: E402
 from vscl_rig.model.studies.wind_tunnel import (  # noqa: E402
     TunnelPoint,
     compare_flutter,
@@ -65,12 +69,17 @@ def main() -> None:
     parser.add_argument("--yates-modes", action="store_true",
                         help="flutter with the report's FE modes (test/data/agard445_6_yates_modes.json), "
                              "not the plate's")
+    parser.add_argument("--identified", action="store_true",
+                        help="fit E1, E2, G12 to the measured frequencies, the density from the measured mass")
     parser.add_argument("--json", default=None, help="write the results to this JSON file")
     args = parser.parse_args()
 
-    if args.yates_modes and (args.constants != "config" or args.density_from_mass or args.mesh):
-        parser.error("--yates-modes replaces the plate's structure: --constants, --density-from-mass and --mesh "
-                     "do not apply to it")
+    if args.yates_modes and (args.constants != "config" or args.density_from_mass or args.mesh or args.identified):
+        parser.error("--yates-modes replaces the plate's structure: --constants, --density-from-mass, --identified "
+                     "and --mesh do not apply to it")
+    if args.identified and (args.constants != "config" or args.density_from_mass):
+        parser.error("--identified fits the constants and sets the density itself: not with --constants or "
+                     "--density-from-mass")
     data = json.loads(Path(args.data).read_text())
     config = load_plate_config(args.plate)
     mesh = tuple(int(v) for v in args.mesh.split("x")) if args.mesh else None
@@ -81,6 +90,13 @@ def main() -> None:
         config = with_density_for_mass(config, data["panel_mass_kg"]["measured"], mesh)
     measured = np.array(data["natural_frequencies_hz"]["measured"])
     yates_fe = np.array(data["natural_frequencies_hz"]["yates_fe_calculated"])
+    if args.identified:
+        fit = fit_frequencies(config, measured[:4], ("E1_Pa", "E2_Pa", "G12_Pa"),
+                              mass_kg=data["panel_mass_kg"]["measured"], mesh=mesh)
+        config = fit.config
+        print(f"identified plate ({fit.evaluations} modal solutions): " + ", ".join(
+            f"{k} {a:.5g} -> {b:.5g} (x{b / a:.3f})" for k, (a, b) in fit.parameters.items()))
+        print("notes: " + "; ".join(fit.notes))
     if args.yates_modes:
         sm = load_modal_data(REPO / "test/data/agard445_6_yates_modes.json", config)
         if args.modes is not None:

@@ -316,3 +316,25 @@ def test_flutter_with_the_reports_modes_at_the_two_lowest_mach_numbers(data, con
     print_table("AGARD 445.6 flutter with the report's FE modes", ["Mach", "boxes", "FSI exp", "FSI ours", "err %",
                                                                   "wf/wa exp", "wf/wa ours"], rows)
     assert all(abs(e) < 0.05 for e in rel.values()), rel  # the issue's target
+
+
+@pytest.mark.slow
+def test_no_equivalent_plate_constants_meet_the_frequency_target(data, config):
+    """Model updating (vscl_rig.model.structure.updating): E1, E2 and G12 fitted freely (x1/4-x4) to the four
+    measured frequencies, the density from the measured mass. The best homogeneous orthotropic plate of this
+    planform and section still leaves both torsion modes about 3 % off (+3.2 %, -3.1 %; with G13 and G23 free
+    as well, +3.0 % and -2.9 %): the 3 % target for all four modes is at the edge of what any constants can do,
+    traced or fitted (docs/agard445.md, "A plate identified from the measured frequencies")."""
+    from vscl_rig.model.structure.updating import fit_frequencies
+
+    measured = np.array(data["natural_frequencies_hz"]["measured"][:4])
+    fit = fit_frequencies(config, measured, ("E1_Pa", "E2_Pa", "G12_Pa"), mass_kg=data["panel_mass_kg"]["measured"])
+    print_table("AGARD 445.6: a plate fitted to the measured frequencies", ["mode", "measured", "start", "fitted",
+                                                                           "err %", "MAC"],
+                [[i + 1, measured[i], fit.start_hz[i], fit.fitted_hz[i], 100 * fit.fitted_error[i], fit.mac[i]]
+                 for i in range(4)])
+    print({k: round(b / a, 4) for k, (a, b) in fit.parameters.items()})
+    assert np.all(fit.mac > 0.98)  # the same four modes
+    assert np.abs(fit.fitted_error[[0, 2]]).max() < 0.03  # the bending modes fit
+    # the torsion pair cannot both come within 3 %: their ratio is the plate's (measured 2.585, plate 2.43)
+    assert np.abs(fit.fitted_error[[1, 3]]).max() > 0.029

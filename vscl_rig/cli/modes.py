@@ -28,6 +28,16 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--no-patches", action="store_true", help="remove the AFC patches")
     p.add_argument("--sensor-circuit", choices=["open", "short"], default=None,
                    help="sensor electrodes open (default) or short circuit")
+    fit = p.add_argument_group("model updating (docs/spec.md section 3): fit material constants to measured "
+                               "frequencies; the modes, plots and JSON are then those of the fitted plate")
+    fit.add_argument("--fit-frequencies", default=None, metavar="F1,F2,...",
+                     help="measured natural frequencies [Hz] of the first modes, in the plate's mode order")
+    fit.add_argument("--fit-fields", default="E1_Pa,E2_Pa,G12_Pa", metavar="FIELD,...",
+                     help="material fields to scale (default E1_Pa,E2_Pa,G12_Pa; G13/G23 follow G12)")
+    fit.add_argument("--fit-material", default=None, metavar="NAME", help="the material (default: the only one)")
+    fit.add_argument("--fit-mass", type=float, default=None, metavar="KG",
+                     help="measured mass: the density is set so that the plate weighs it, before the fit")
+    fit.add_argument("--write-config", default=None, metavar="FILE.yaml", help="write the fitted plate config")
     add_output_flags(p, "the frequencies, mode characters and mesh", "mesh.png, modes.png and thickness.png")
     p.set_defaults(func=run)
 
@@ -41,6 +51,11 @@ def run(args: argparse.Namespace) -> int:
     if args.modes is not None and args.modes < 1:
         raise InputError(f"--modes must be >= 1, got {args.modes}")
     quiet = args.quiet
+    fit = None
+    if args.fit_frequencies is not None:
+        config, fit = _fit(args, config, mesh)
+    elif args.write_config or args.fit_mass is not None or args.fit_material is not None:
+        raise InputError("--write-config, --fit-mass and --fit-material go with --fit-frequencies")
     with step(f"building and solving {config.name}", quiet=quiet):
         model = build_structural_model(config, n_modes=args.modes, mesh=mesh,
                                        include_patches=not args.no_patches, sensor_circuit=args.sensor_circuit)
@@ -81,9 +96,12 @@ def run(args: argparse.Namespace) -> int:
                 "sensors": model.sensor_names,
                 "patch_coverage": coverage,
                 "plots": plots,
+                **({"fit": fit.as_dict()} if fit is not None else {}),
             }
         )
         return 0
+    if fit is not None:
+        _print_fit(fit)
     print(f"{config.name}: {model.mesh.n_elements} elements ({model.mesh.nx} x {sum(model.mesh.ny_per_segment)}), "
           f"{model.n_dof} DOF, tip mid-point node {model.tip_node} at "
           f"({model.tip_xy[0]:.4f}, {model.tip_xy[1]:.4f}) m")
@@ -91,3 +109,49 @@ def run(args: argparse.Namespace) -> int:
     for i, (f, c) in enumerate(zip(model.frequencies_hz, chars, strict=True)):
         print(f"{i + 1:>4}  {f:>10.3f}  {c}")
     return 0
+
+
+def _fit(args: argparse.Namespace, config, mesh):
+    """The plate fitted to ``--fit-frequencies`` (written to ``--write-config``), and the fit."""
+    from vscl_rig.model.structure.updating import fit_frequencies
+
+    try:
+        target = [float(v) for v in args.fit_frequencies.split(",")]
+    except ValueError:
+        raise InputError(f"--fit-frequencies {args.fit_frequencies!r}: give comma-separated numbers in Hz") from None
+    fields = [f.strip() for f in args.fit_fields.split(",") if f.strip()]
+    if args.write_config and Path(args.write_config).suffix not in (".yaml", ".yml"):
+        raise InputError(f"--write-config {args.write_config!r}: the plate config is YAML (.yaml or .yml)")
+    with step(f"fitting {', '.join(fields)} of {config.name} to {len(target)} measured frequencies", quiet=args.quiet):
+        fit = fit_frequencies(config, target, fields, material=args.fit_material, mass_kg=args.fit_mass, mesh=mesh)
+    for note in fit.notes:
+        progress(f"note: {note}", args.quiet)
+    if args.write_config:
+        _write_config(fit, Path(args.write_config))
+        progress(f"fitted plate config written to {args.write_config}", args.quiet)
+    return fit.config, fit
+
+
+def _write_config(fit, path: Path) -> None:
+    import yaml
+
+    lines = [f"# {fit.config.name}, material {fit.material} fitted to measured natural frequencies "
+             "(vscl-rig modes --fit-frequencies): a calibration, see docs/spec.md section 3"]
+    lines += [f"#   {name}: {a:.6g} -> {b:.6g} (x{b / a:.4f})" for name, (a, b) in fit.parameters.items()]
+    lines += [f"#   mode {i + 1}: measured {t:.4g} Hz, start {s:.4g} Hz ({100 * es:+.2f} %), fitted {f:.4g} Hz "
+              f"({100 * ef:+.2f} %)" for i, (t, s, f, es, ef) in enumerate(zip(
+                  fit.target_hz, fit.start_hz, fit.fitted_hz, fit.start_error, fit.fitted_error, strict=True))]
+    body = yaml.safe_dump(fit.config.model_dump(mode="json"), sort_keys=False)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text("\n".join(lines) + "\n" + body)
+
+
+def _print_fit(fit) -> None:
+    print(f"fit of material {fit.material} ({fit.evaluations} modal solutions):")
+    for name, (a, b) in fit.parameters.items():
+        print(f"  {name:>10}: {a:.6g} -> {b:.6g} (x{b / a:.4f})")
+    print(f"  {'mode':>4} {'measured':>9} {'start':>9} {'err':>8} {'fitted':>9} {'err':>8} {'MAC':>6}")
+    for i in range(fit.target_hz.size):
+        print(f"  {i + 1:>4} {fit.target_hz[i]:9.3f} {fit.start_hz[i]:9.3f} {100 * fit.start_error[i]:+7.2f}% "
+              f"{fit.fitted_hz[i]:9.3f} {100 * fit.fitted_error[i]:+7.2f}% {fit.mac[i]:6.3f}")
+    print(f"  plate mass {fit.mass_kg[0]:.4f} -> {fit.mass_kg[1]:.4f} kg\n")
