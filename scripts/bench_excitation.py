@@ -58,6 +58,10 @@ def main() -> int:
         model_file = str(Path(tempfile.mkdtemp(prefix="bench_excitation_")) / "bkwd1.npz")
         save_plant_model(build_plant_model(REPO / "config" / "plates" / "bkwd1.yaml"), model_file)
     model = load_plant_model(model_file)
+    schedule = model.schedule
+    if schedule is None:
+        raise SystemExit(f"{model_file}: open loop only ({model.open_loop_only}): the benchmark times the control "
+                         "law beside the excitation")
     airspeed = 0.9 * (model.flutter_speed_m_s or model.airspeed_range_m_s[1])
     rng = np.random.default_rng(0)
     y = 0.1 * rng.standard_normal((args.samples, model.n_sensors))
@@ -71,7 +75,7 @@ def main() -> int:
         for name, make in cases.items():
             excitation = make()
             times[name].append(_per_sample_us(lambda t, e=excitation: e.command(t, 1000.0), args.samples))
-        law = ObserverController(model.schedule, 1000.0)
+        law = ObserverController(schedule, 1000.0)
         times["control law (closed loop)"].append(_per_sample_us(
             lambda t, law=law: law.command_after(t, y[t // PERIOD_NS], airspeed, PERIOD_NS), args.samples))
     law_us = float(np.median(times["control law (closed loop)"]))
