@@ -35,9 +35,10 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
+from vscl_rig.cli.common import parse_mesh  # noqa: E402
 from vscl_rig.model.config import PlateConfig, load_plate_config, plate_config_from_dict  # noqa: E402
-from vscl_rig.model.structure.assembly import build_structural_model, plate_mass_kg  # noqa: E402
-from vscl_rig.model.structure.modal_data import load_modal_data  # noqa: E402
+from vscl_rig.model.structure.assembly import StructuralModel, build_structural_model, plate_mass_kg  # noqa: E402
+from vscl_rig.model.structure.modal_data import ModalData, load_modal_data  # noqa: E402
 from vscl_rig.model.structure.updating import fit_frequencies  # noqa: E402
 from vscl_rig.model.studies.wind_tunnel import (  # noqa: E402
     TunnelPoint,
@@ -82,7 +83,7 @@ def main() -> None:
                      "--density-from-mass")
     data = json.loads(Path(args.data).read_text())
     config = load_plate_config(args.plate)
-    mesh = tuple(int(v) for v in args.mesh.split("x")) if args.mesh else None
+    mesh = parse_mesh(args.mesh) if args.mesh else None
     if args.constants != "config":
         config = with_report_constants(config, data["material_equivalent_plate"]["yates_report_constants"],
                                        keep_e2=args.constants == "yates1987-e2")
@@ -97,6 +98,7 @@ def main() -> None:
         print(f"identified plate ({fit.evaluations} modal solutions): " + ", ".join(
             f"{k} {a:.5g} -> {b:.5g} (x{b / a:.3f})" for k, (a, b) in fit.parameters.items()))
         print("notes: " + "; ".join(fit.notes))
+    sm: ModalData | StructuralModel
     if args.yates_modes:
         sm = load_modal_data(REPO / "test/data/agard445_6_yates_modes.json", config)
         if args.modes is not None:
@@ -124,7 +126,7 @@ def main() -> None:
                   f"{100 * (f / measured[i] - 1):+.1f} % | {100 * (f / yates_fe[i] - 1):+.1f} % |")
 
     omega_alpha = data["reference"]["omega_alpha_rad_s"]
-    boxes_list = [tuple(int(v) for v in b.split("x")) for b in args.boxes.split(",")]
+    boxes_list = [parse_mesh(b) for b in args.boxes.split(",")]
     machs = None if args.mach is None else [float(m) for m in args.mach.split(",")]
     results = {"frequencies_hz": sm.frequencies_hz.tolist(), "mass_kg": mass, "flutter": [],
                "flutter_frequencies": "measured" if args.measured_frequencies else "model",
