@@ -142,8 +142,29 @@ def assemble(config: PlateConfig, mesh: PlateMesh, include_patches: bool = True)
                            patch_masks=masks)
 
 
+class ModalFrequencies:
+    """What follows from mass-normalised modes' natural frequencies ``frequencies_hz`` (docs/spec.md eq.
+    (15)); shared by the plate's :class:`StructuralModel` and modes given from outside
+    (:class:`~vscl_rig.model.structure.modal_data.ModalData`)."""
+
+    frequencies_hz: np.ndarray
+
+    @property
+    def n_modes(self) -> int:
+        return int(self.frequencies_hz.size)
+
+    @property
+    def omega_rad_s(self) -> np.ndarray:
+        return 2.0 * np.pi * self.frequencies_hz
+
+    @property
+    def modal_stiffness(self) -> np.ndarray:
+        """Lambda = Phi^T Kme Phi = diag(omega^2) (docs/spec.md eq. (15)), (n, n) 1/s^2."""
+        return np.diag(self.omega_rad_s**2)
+
+
 @dataclass
-class StructuralModel:
+class StructuralModel(ModalFrequencies):
     """The plate's structural model, its modes and modal matrices (docs/spec.md §3).
 
     DOF numbering of the full vectors: ``5 * node + [u0, v0, w0, theta_x, theta_y]``.
@@ -176,21 +197,8 @@ class StructuralModel:
         return self.mesh.elements
 
     @property
-    def n_modes(self) -> int:
-        return int(self.frequencies_hz.size)
-
-    @property
     def n_dof(self) -> int:
         return int(N_DOF_NODE * self.mesh.n_nodes)
-
-    @property
-    def omega_rad_s(self) -> np.ndarray:
-        return 2.0 * np.pi * self.frequencies_hz
-
-    @property
-    def modal_stiffness(self) -> np.ndarray:
-        """Lambda = Phi^T Kme Phi = diag(omega^2) (docs/spec.md eq. (15)), (n, n) 1/s^2."""
-        return np.diag(self.omega_rad_s**2)
 
     @property
     def mode_shapes(self) -> np.ndarray:

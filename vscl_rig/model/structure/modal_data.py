@@ -37,13 +37,14 @@ import numpy as np
 
 from vscl_rig.errors import ConfigError
 from vscl_rig.model.config import PlateConfig, planform_quads
+from vscl_rig.model.structure.assembly import ModalFrequencies
 
 #: Nodes may lie this fraction of the planform's size outside it (rounded coordinates of another code).
 OUTSIDE_TOLERANCE = 0.01
 
 
 @dataclass(frozen=True)
-class ModalData:
+class ModalData(ModalFrequencies):
     """Natural modes of a plate given from outside, on the plate config's planform.
 
     Attributes
@@ -61,19 +62,6 @@ class ModalData:
     mode_w: np.ndarray
     frequencies_hz: np.ndarray
     source: str = ""
-
-    @property
-    def n_modes(self) -> int:
-        return int(self.frequencies_hz.size)
-
-    @property
-    def omega_rad_s(self) -> np.ndarray:
-        return 2.0 * np.pi * self.frequencies_hz
-
-    @property
-    def modal_stiffness(self) -> np.ndarray:
-        """Lambda = diag(omega^2) for mass-normalised shapes, (n, n) 1/s^2."""
-        return np.diag(self.omega_rad_s**2)
 
     def truncated(self, n_modes: int) -> ModalData:
         """The first ``n_modes`` modes."""
