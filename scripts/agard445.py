@@ -36,10 +36,10 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 from vscl_rig.cli.common import parse_mesh  # noqa: E402
-from vscl_rig.model.config import PlateConfig, load_plate_config, plate_config_from_dict  # noqa: E402
+from vscl_rig.model.config import PlateConfig, load_plate_config  # noqa: E402
 from vscl_rig.model.structure.assembly import StructuralModel, build_structural_model, plate_mass_kg  # noqa: E402
 from vscl_rig.model.structure.modal_data import ModalData, load_modal_data  # noqa: E402
-from vscl_rig.model.structure.updating import fit_frequencies  # noqa: E402
+from vscl_rig.model.structure.updating import fit_frequencies, with_density_for_mass, with_material  # noqa: E402
 from vscl_rig.model.studies.wind_tunnel import (  # noqa: E402
     TunnelPoint,
     compare_flutter,
@@ -88,7 +88,7 @@ def main() -> None:
         config = with_report_constants(config, data["material_equivalent_plate"]["yates_report_constants"],
                                        keep_e2=args.constants == "yates1987-e2")
     if args.density_from_mass:
-        config = with_density_for_mass(config, data["panel_mass_kg"]["measured"], mesh)
+        config = with_density_for_mass(config, data["panel_mass_kg"]["measured"], mesh)[0]
     measured = np.array(data["natural_frequencies_hz"]["measured"])
     yates_fe = np.array(data["natural_frequencies_hz"]["yates_fe_calculated"])
     if args.identified:
@@ -178,27 +178,15 @@ def main() -> None:
         Path(args.json).write_text(json.dumps(results, indent=1))
 
 
-def _with_materials(config: PlateConfig, update) -> PlateConfig:
-    """The config with every material's fields updated by ``update(material_dict)``."""
-    d = config.model_dump(mode="json")
-    for mat in d["materials"].values():
-        mat.update(update(mat))
-    return plate_config_from_dict(d, "<agard445 variant>")
-
-
 def with_report_constants(config: PlateConfig, constants: dict, keep_e2: bool = False) -> PlateConfig:
     """The report's E, G, nu on every orthotropic material as E1 = E2 = E, G12 = G13 = G23 = G (density kept);
     with ``keep_e2`` the material's own E2 instead of E (the report gives no chordwise modulus)."""
     e, g, nu = constants["E_Pa"], constants["G_Pa"], constants["nu"]
-    return _with_materials(config, lambda m: {"E1_Pa": e, "E2_Pa": m["E2_Pa"] if keep_e2 else e, "nu12": nu,
-                                              "G12_Pa": g, "G13_Pa": g, "G23_Pa": g})
-
-
-def with_density_for_mass(config: PlateConfig, mass_kg: float, mesh=None) -> PlateConfig:
-    """Every density scaled by one factor so that the plate (on the structural mesh used) weighs ``mass_kg``."""
-    sm = build_structural_model(config, mesh=mesh)
-    factor = mass_kg / plate_mass_kg(sm.config, sm.mesh)
-    return _with_materials(config, lambda m: {"rho_kg_m3": m["rho_kg_m3"] * factor})
+    for name, material in config.materials.items():
+        e2 = material.model_dump()["E2_Pa"] if keep_e2 else e
+        config = with_material(config, name, {"E1_Pa": e, "E2_Pa": e2, "nu12": nu, "G12_Pa": g, "G13_Pa": g,
+                                              "G23_Pa": g})
+    return config
 
 
 def regime_name(mach: float) -> str:

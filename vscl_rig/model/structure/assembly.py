@@ -381,13 +381,12 @@ def build_structural_model(
     sensor_circuit, actuator_drive : override ``config.electrical`` ("open"/"short", "voltage"/"charge")
     """
     n_modes = int(n_modes or config.modes)
-    config = _with_mesh(config, mesh)
+    config, fe_mesh = plate_mesh(config, mesh)
     sensor_circuit = sensor_circuit or config.electrical.sensor_circuit
     actuator_drive = actuator_drive or config.electrical.actuator_drive
-    plate_mesh = build_mesh(config.quads(), config.mesh.nx, config.ny_per_segment())
-    system = assemble(config, plate_mesh, include_patches)
+    system = assemble(config, fe_mesh, include_patches)
 
-    fixed = constrained_dofs(plate_mesh, list(config.boundary.clamped))
+    fixed = constrained_dofs(fe_mesh, list(config.boundary.clamped))
     free = np.setdiff1d(np.arange(system.K.shape[0]), fixed)
     Kf = system.K[free][:, free].tocsr()
     Mf = system.M[free][:, free].tocsr()
@@ -407,11 +406,18 @@ def build_structural_model(
         stiffening += [(Kda[:, i], -1.0 / Kaa[i, i]) for i in range(len(act))]
     eigval, eigvec = _lowest_modes(Kf, Mf, stiffening, n_modes, free)
     return StructuralModel(
-        config=config, mesh=plate_mesh, free_dofs=free, Kdd=Kf, M=Mf, Kda=Kda, Kds=Kds, Kaa=Kaa, Kss=Kss,
+        config=config, mesh=fe_mesh, free_dofs=free, Kdd=Kf, M=Mf, Kda=Kda, Kds=Kds, Kaa=Kaa, Kss=Kss,
         actuator_names=[patches[j].name for j in act], sensor_names=[patches[j].name for j in sen],
-        frequencies_hz=np.sqrt(eigval) / (2.0 * np.pi), phi_free=eigvec, tip_node=plate_mesh.tip_mid_node(),
+        frequencies_hz=np.sqrt(eigval) / (2.0 * np.pi), phi_free=eigvec, tip_node=fe_mesh.tip_mid_node(),
         stiffening=stiffening,
     )
+
+
+def plate_mesh(config: PlateConfig, mesh: tuple[int, int] | None = None) -> tuple[PlateConfig, PlateMesh]:
+    """The config with the (nx, ny) mesh override applied, and its mesh: what :func:`plate_mass_kg` needs,
+    without the assembly and the eigensolution of :func:`build_structural_model`."""
+    config = _with_mesh(config, mesh)
+    return config, build_mesh(config.quads(), config.mesh.nx, config.ny_per_segment())
 
 
 def _with_mesh(config: PlateConfig, mesh: tuple[int, int] | None) -> PlateConfig:

@@ -26,7 +26,7 @@ from scipy.optimize import least_squares, linear_sum_assignment
 
 from vscl_rig.errors import ConfigError
 from vscl_rig.model.config import IsotropicMaterial, PlateConfig, plate_config_from_dict
-from vscl_rig.model.structure.assembly import build_structural_model, plate_mass_kg
+from vscl_rig.model.structure.assembly import build_structural_model, plate_mass_kg, plate_mesh
 
 #: Fields of an orthotropic material that a fit may scale (an isotropic one: E_Pa, nu, rho_kg_m3).
 FITTABLE = ("E1_Pa", "E2_Pa", "G12_Pa", "G13_Pa", "G23_Pa", "nu12", "rho_kg_m3", "E_Pa", "nu")
@@ -82,10 +82,23 @@ class FrequencyFit:
                 "notes": self.notes}
 
 
-def _with_material(config: PlateConfig, material: str, values: dict[str, float]) -> PlateConfig:
+def with_material(config: PlateConfig, material: str, values: dict[str, float]) -> PlateConfig:
+    """The config with fields of ``material`` set to ``values`` (validated: ConfigError if invalid)."""
     data = config.model_dump(mode="json")
     data["materials"][material].update(values)
     return plate_config_from_dict(data, f"<{config.name} with {material} updated>")
+
+
+def with_density_for_mass(config: PlateConfig, mass_kg: float, mesh: tuple[int, int] | None = None,
+                          materials=None) -> tuple[PlateConfig, float]:
+    """The densities of ``materials`` (default: every one) scaled by one factor, that of ``mass_kg`` over the
+    plate's mass on the structural mesh used; and that mass before the scaling [kg]. With every material
+    scaled the plate then weighs ``mass_kg``; with some, only if the others' share is right."""
+    mass = plate_mass_kg(*plate_mesh(config, mesh))
+    factor = mass_kg / mass
+    for name in config.materials if materials is None else materials:
+        config = with_material(config, name, {"rho_kg_m3": config.materials[name].rho_kg_m3 * factor})
+    return config, mass
 
 
 def _checked(config: PlateConfig, target_hz, parameters, material: str | None, mass_kg: float | None):
@@ -147,15 +160,16 @@ def fit_frequencies(config: PlateConfig, target_hz, parameters=("E1_Pa", "E2_Pa"
     n = target.size
     notes: list[str] = []
     start_config = config
-    start_mass = plate_mass_kg(config, build_structural_model(config, n_modes=1, mesh=mesh).mesh)
     if mass_kg is not None:
-        rho = config.materials[material].rho_kg_m3 * mass_kg / start_mass
-        config = _with_material(config, material, {"rho_kg_m3": rho})
+        config, start_mass = with_density_for_mass(config, mass_kg, mesh, materials=[material])
+        rho = config.materials[material].rho_kg_m3
         notes.append(f"density of {material} set to {rho:.6g} kg/m^3 so that the plate weighs {mass_kg:g} kg")
         if len(config.materials) > 1:
             notes.append("only the fitted material's density was scaled: the mass is matched only if the other "
                          "materials' share is right")
     base = build_structural_model(config, n_modes=n + EXTRA_MODES, mesh=mesh)
+    if mass_kg is None:
+        start_mass = plate_mass_kg(base.config, base.mesh)
     start_hz = _matched(base, base, n)[0]
     values0 = config.materials[material].model_dump()
     tied = [g for g in ("G13_Pa", "G23_Pa") if tie_shear and "G12_Pa" in names and g not in names and g in values0]
@@ -168,7 +182,7 @@ def fit_frequencies(config: PlateConfig, target_hz, parameters=("E1_Pa", "E2_Pa"
         update = {name: values0[name] * factors[name] for name in names}
         update.update({g: values0[g] * factors["G12_Pa"] for g in tied})
         try:
-            trial = _with_material(config, material, update)
+            trial = with_material(config, material, update)
         except ConfigError:
             return None, None  # e.g. a Poisson ratio that makes the material indefinite: the step is refused
         return trial, build_structural_model(trial, n_modes=n + EXTRA_MODES, mesh=mesh)
