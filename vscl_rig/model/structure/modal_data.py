@@ -105,23 +105,25 @@ def modal_data(config: PlateConfig, nodes_xy, mode_w, frequencies_hz, generalize
         raise ConfigError(f"{where}: {f.size} frequencies for {w.shape[1]} mode shapes")
     _check_finite(xy, f"{where}: nodes_xy_m")
     _check_finite(w, f"{where}: w_m")
-    for i, value in enumerate(f):
-        if not np.isfinite(value) or value <= 0.0:
-            raise ConfigError(f"{where}: modes[{i}].frequency_hz = {float(value)!r}: must be a positive number")
+    _check_positive(f, where, "frequency_hz")
     if generalized_mass_kg is not None:
         m = np.atleast_1d(np.asarray(generalized_mass_kg, dtype=float))
         if m.shape != f.shape:
             raise ConfigError(f"{where}: {m.size} generalized masses for {f.size} modes")
-        for i, value in enumerate(m):
-            if not np.isfinite(value) or value <= 0.0:
-                raise ConfigError(f"{where}: modes[{i}].generalized_mass_kg = {float(value)!r}: must be a positive "
-                                  "number")
+        _check_positive(m, where, "generalized_mass_kg")
         w = w / np.sqrt(m)
     for i in range(w.shape[1]):
         if not np.any(w[:, i]):
             raise ConfigError(f"{where}: modes[{i}].w_m is zero at every node")
     _check_nodes(xy, config, where)
     return ModalData(config, xy, w, f, source)
+
+
+def _check_positive(values: np.ndarray, where: str, field: str) -> None:
+    """Every mode's ``field`` a finite number > 0."""
+    for i, value in enumerate(values):
+        if not np.isfinite(value) or value <= 0.0:
+            raise ConfigError(f"{where}: modes[{i}].{field} = {float(value)!r}: must be a positive number")
 
 
 def _check_finite(values: np.ndarray, field: str) -> None:
