@@ -95,9 +95,8 @@ def main() -> None:
         fit = fit_frequencies(config, measured[:4], ("E1_Pa", "E2_Pa", "G12_Pa"),
                               mass_kg=data["panel_mass_kg"]["measured"], mesh=mesh)
         config = fit.config
-        print(f"identified plate ({fit.evaluations} modal solutions): " + ", ".join(
-            f"{k} {a:.5g} -> {b:.5g} (x{b / a:.3f})" for k, (a, b) in fit.parameters.items()))
-        print("notes: " + "; ".join(fit.notes))
+        print(f"identified plate ({fit.evaluations} modal solutions; notes: {'; '.join(fit.notes)})")
+        print("\n".join(fit.table_lines()))
     sm: ModalData | StructuralModel
     if args.yates_modes:
         sm = load_modal_data(REPO / "test/data/agard445_6_yates_modes.json", config)

@@ -137,10 +137,7 @@ def _write_config(fit, path: Path) -> None:
 
     lines = [f"# {fit.config.name}, material {fit.material} fitted to measured natural frequencies "
              "(vscl-rig modes --fit-frequencies): a calibration, see docs/spec.md section 3"]
-    lines += [f"#   {name}: {a:.6g} -> {b:.6g} (x{b / a:.4f})" for name, (a, b) in fit.parameters.items()]
-    lines += [f"#   mode {i + 1}: measured {t:.4g} Hz, start {s:.4g} Hz ({100 * es:+.2f} %), fitted {f:.4g} Hz "
-              f"({100 * ef:+.2f} %)" for i, (t, s, f, es, ef) in enumerate(zip(
-                  fit.target_hz, fit.start_hz, fit.fitted_hz, fit.start_error, fit.fitted_error, strict=True))]
+    lines += [f"#   {line}" for line in fit.table_lines()]
     body = yaml.safe_dump(fit.config.model_dump(mode="json"), sort_keys=False)
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text("\n".join(lines) + "\n" + body)
@@ -148,10 +145,4 @@ def _write_config(fit, path: Path) -> None:
 
 def _print_fit(fit) -> None:
     print(f"fit of material {fit.material} ({fit.evaluations} modal solutions):")
-    for name, (a, b) in fit.parameters.items():
-        print(f"  {name:>10}: {a:.6g} -> {b:.6g} (x{b / a:.4f})")
-    print(f"  {'mode':>4} {'measured':>9} {'start':>9} {'err':>8} {'fitted':>9} {'err':>8} {'MAC':>6}")
-    for i in range(fit.target_hz.size):
-        print(f"  {i + 1:>4} {fit.target_hz[i]:9.3f} {fit.start_hz[i]:9.3f} {100 * fit.start_error[i]:+7.2f}% "
-              f"{fit.fitted_hz[i]:9.3f} {100 * fit.fitted_error[i]:+7.2f}% {fit.mac[i]:6.3f}")
-    print(f"  plate mass {fit.mass_kg[0]:.4f} -> {fit.mass_kg[1]:.4f} kg\n")
+    print("\n".join(f"  {line}" for line in fit.table_lines()) + "\n")

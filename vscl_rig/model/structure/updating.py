@@ -72,6 +72,17 @@ class FrequencyFit:
     def fitted_error(self) -> np.ndarray:
         return self.fitted_hz / self.target_hz - 1.0
 
+    def table_lines(self) -> list[str]:
+        """The fitted fields (start -> fitted) and the per-mode table, one line each (printed by the CLI and
+        the AGARD script, written at the top of a fitted config)."""
+        lines = [f"{name:>10}: {a:.6g} -> {b:.6g} (x{b / a:.4f})" for name, (a, b) in self.parameters.items()]
+        lines.append(f"{'mode':>4} {'measured':>9} {'start':>9} {'err':>8} {'fitted':>9} {'err':>8} {'MAC':>6}")
+        lines += [f"{i + 1:>4} {self.target_hz[i]:9.3f} {self.start_hz[i]:9.3f} {100 * self.start_error[i]:+7.2f}% "
+                  f"{self.fitted_hz[i]:9.3f} {100 * self.fitted_error[i]:+7.2f}% {self.mac[i]:6.3f}"
+                  for i in range(self.target_hz.size)]
+        lines.append(f"plate mass {self.mass_kg[0]:.4f} -> {self.mass_kg[1]:.4f} kg")
+        return lines
+
     def as_dict(self) -> dict:
         return {"material": self.material, "parameters": {k: {"start": a, "fitted": b, "factor": b / a}
                                                            for k, (a, b) in self.parameters.items()},
