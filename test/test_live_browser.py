@@ -139,13 +139,14 @@ def test_console_in_a_real_browser(rig_model, browser, tmp_path):
         # lockstep (deterministic, normal scheduling: the same on a loaded machine), holding 150 m/s until
         # the page's set-point takes over
         profile = write_profile(tmp_path / "hold.yaml", 150.0, [{"hold": {"duration_s": 3600.0}}])
+        # the probe joins before the rig, as the launcher starts its own observers first: a reader that
+        # matched /tunnel/airspeed late once got no message of it in a whole CI run (docs/rig.md, restarts)
+        probe = Probe(domain, ["/tunnel/airspeed", "/diagnostics"])
         up = subprocess.Popen([*VSCL_RIG, "up", "--model", str(model_path), "--lockstep", "--profile", str(profile),
                                "--console", str(port), "--json", "--quiet", "--timeout", "400",
                                "--log-dir", str(tmp_path / "logs")], cwd=REPO, env=env,
                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-        probe = None
         try:
-            probe = Probe(domain, ["/tunnel/airspeed", "/diagnostics"])
             pubs = {"estimates": probe.node.create_publisher(Float64MultiArray, "/monitor/estimates", 10),
                     "predictions": probe.node.create_publisher(DiagnosticArray, "/monitor/predictions", 10)}
             assert probe.wait_for(lambda: probe.diag("console", "url") is not None, 120, {"up": up}), \
@@ -169,6 +170,7 @@ def test_console_in_a_real_browser(rig_model, browser, tmp_path):
             wait(lambda: "m/s [" in browser.find_element(By.ID, "prediction").text, 30, "the predicted flutter speed")
             assert browser.find_element(By.ID, "controller").text == "controller on"
 
+            wait(lambda: len(probe.messages["/tunnel/airspeed"]) > 0, 30, "the probe's first /tunnel/airspeed")
             before = max(m.vector.x for m in probe.messages["/tunnel/airspeed"])
             field = browser.find_element(By.ID, "setpoint")
             field.clear()
@@ -188,8 +190,7 @@ def test_console_in_a_real_browser(rig_model, browser, tmp_path):
                   f"165 m/s; page samples {js('JSON.stringify(window.vsclConsole.samples)')}")
             assert shot.stat().st_size > 10000
         finally:
-            if probe is not None:
-                probe.close()
+            probe.close()
             stop_process(up, sigint_wait_s=15)
 
 
@@ -206,14 +207,13 @@ def test_console_shows_the_live_monitor_identifying_from_data(rig_model, browser
     port = free_port()
     with held_ros_domain() as domain:
         env = ros_environment(domain)
+        probe = Probe(domain, ["/diagnostics", "/monitor/estimates"])  # before the rig (see the test above)
         up = subprocess.Popen([*VSCL_RIG, "up", "--model", str(model_path), "--lockstep", "--open-loop",
                                "--allow-open-loop-above-flutter",
                                "--monitor", "--envelope-protection", "--console", str(port), "--json", "--quiet",
                                "--timeout", "900", "--log-dir", str(tmp_path / "logs")], cwd=REPO, env=env,
                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-        probe = None
         try:
-            probe = Probe(domain, ["/diagnostics", "/monitor/estimates"])
             assert probe.wait_for(lambda: probe.diag("console", "url") is not None, 120, {"up": up}), \
                 "the console did not report"
             browser.get(probe.diag("console", "url"))
@@ -239,6 +239,5 @@ def test_console_shows_the_live_monitor_identifying_from_data(rig_model, browser
                   f"{min(airspeeds):.1f} to {max(airspeeds):.1f} m/s; prediction on the page: {prediction}; "
                   f"p-k flutter speed of the model {model.flutter_speed_m_s:.2f} m/s")
         finally:
-            if probe is not None:
-                probe.close()
+            probe.close()
             stop_process(up, sigint_wait_s=15)
