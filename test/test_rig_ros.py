@@ -355,8 +355,11 @@ def test_invalid_parameters_rejected_at_run_time(rig_model, domain, tmp_path):
     from rcl_interfaces.srv import SetParameters
 
     path, _ = rig_model
+    # pulses 0.5 ms wide at 1 kHz: accepted while the pulses are off (the constructor checks them only
+    # when they start on), so switching the pulses on at run time must be refused
     launcher = RigLauncher(LaunchOptions(model_file=str(path), profile_file=None, quiet=True,
-                                         log_dir=str(tmp_path / "logs")))
+                                         log_dir=str(tmp_path / "logs"),
+                                         overrides={"controller": {"excitation_pulse_width_s": 0.0005}}))
     probe = Probe(domain, ["/diagnostics"])
     try:
         launcher.start()
@@ -370,6 +373,8 @@ def test_invalid_parameters_rejected_at_run_time(rig_model, domain, tmp_path):
 
         bad = set_param("voltage_limit_v", ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=-1.0))
         readonly = set_param("model_file", ParameterValue(type=ParameterType.PARAMETER_STRING, string_value="x"))
+        pulses = set_param("excitation_pulse_v", ParameterValue(type=ParameterType.PARAMETER_DOUBLE,
+                                                                 double_value=10.0))
         good = set_param("enabled", ParameterValue(type=ParameterType.PARAMETER_BOOL, bool_value=False))
         assert probe.wait_for(lambda: probe.diag("controller", "enabled") == "false", 20)
     finally:
@@ -377,6 +382,7 @@ def test_invalid_parameters_rejected_at_run_time(rig_model, domain, tmp_path):
         launcher.stop()
     assert not bad.successful and "controller.voltage_limit_v=-1.0: must be > 0" in bad.reason
     assert not readonly.successful and "read-only" in readonly.reason and "model_file" in readonly.reason
+    assert not pulses.successful and "excitation_pulse_width_s=0.0005: must be at least one sample" in pulses.reason
     assert good.successful
 
 

@@ -242,6 +242,7 @@ class RigNode(Node):
         try:
             typed = {p.name: check_runtime_change(self.specs, p.name, p.value, self.get_name())
                      for p in parameters}
+            self.check_parameter_change(typed)
         except ConfigError as exc:
             self.get_logger().warning(f"rejected: {exc}")
             return SetParametersResult(successful=False, reason=str(exc))
@@ -250,6 +251,11 @@ class RigNode(Node):
                 self.params[name] = value
                 self.on_parameter_change(name, value)
         return SetParametersResult(successful=True)
+
+    def check_parameter_change(self, typed: dict[str, Any]) -> None:
+        """Refuse a run-time change (each value already of its type and within its own range) that does
+        not fit the node's other parameters: raise :class:`ConfigError` naming the parameter and value
+        (override in the node; nothing is applied when it raises)."""
 
     def on_parameter_change(self, name: str, value: Any) -> None:
         """Apply an accepted run-time change (override in the node)."""

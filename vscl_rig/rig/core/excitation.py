@@ -32,6 +32,18 @@ import numpy as np
 from vscl_rig.errors import ConfigError
 
 
+def check_pulses(pulse_width_s: float, pulse_period_s: float, sample_period_s: float) -> None:
+    """Raise :class:`ConfigError` (naming the parameter and value) unless pulses of ``pulse_width_s`` at a
+    mean interval of ``pulse_period_s`` can be made at this sample interval: at least one sample wide,
+    at least 4 widths apart (checked where the pulses are switched on, at the start or at run time)."""
+    if not (math.isfinite(pulse_width_s) and pulse_width_s >= sample_period_s):
+        raise ConfigError(f"excitation_pulse_width_s={pulse_width_s!r}: must be at least one sample "
+                          f"({sample_period_s:g} s)")
+    if not (math.isfinite(pulse_period_s) and pulse_period_s >= 4 * pulse_width_s):
+        raise ConfigError(f"excitation_pulse_period_s={pulse_period_s!r}: must be at least 4 pulse widths "
+                          f"({4 * pulse_width_s:g} s)")
+
+
 class Excitation:
     """The excitation voltages of ``n_actuators`` actuators (see the module docstring).
 
@@ -53,12 +65,7 @@ class Excitation:
             raise ConfigError(f"sample_period_ns={sample_period_ns!r}: must be > 0")
         self.dt_s = sample_period_ns * 1e-9
         if pulse_v > 0:
-            if not (math.isfinite(pulse_width_s) and pulse_width_s >= self.dt_s):
-                raise ConfigError(f"excitation_pulse_width_s={pulse_width_s!r}: must be at least one sample "
-                                  f"({self.dt_s:g} s)")
-            if not (math.isfinite(pulse_period_s) and pulse_period_s >= 4 * pulse_width_s):
-                raise ConfigError(f"excitation_pulse_period_s={pulse_period_s!r}: must be at least 4 pulse widths "
-                                 f"({4 * pulse_width_s:g} s)")
+            check_pulses(pulse_width_s, pulse_period_s, self.dt_s)
         self.n_actuators = n_actuators
         self.period_ns = int(sample_period_ns)
         self.white_rms_v = float(white_rms_v)
