@@ -72,12 +72,16 @@ def main() -> None:
                              "not the plate's")
     parser.add_argument("--identified", action="store_true",
                         help="fit E1, E2, G12 to the measured frequencies, the density from the measured mass")
+    parser.add_argument("--criterion", choices=["lsq", "max"], default="lsq",
+                        help="with --identified: least squares of the frequency errors, or the largest of them")
     parser.add_argument("--json", default=None, help="write the results to this JSON file")
     args = parser.parse_args()
 
     if args.yates_modes and (args.constants != "config" or args.density_from_mass or args.mesh or args.identified):
         parser.error("--yates-modes replaces the plate's structure: --constants, --density-from-mass, --identified "
                      "and --mesh do not apply to it")
+    if args.criterion != "lsq" and not args.identified:
+        parser.error("--criterion goes with --identified")
     if args.identified and (args.constants != "config" or args.density_from_mass):
         parser.error("--identified fits the constants and sets the density itself: not with --constants or "
                      "--density-from-mass")
@@ -93,7 +97,7 @@ def main() -> None:
     yates_fe = np.array(data["natural_frequencies_hz"]["yates_fe_calculated"])
     if args.identified:
         fit = fit_frequencies(config, measured[:4], ("E1_Pa", "E2_Pa", "G12_Pa"),
-                              mass_kg=data["panel_mass_kg"]["measured"], mesh=mesh)
+                              mass_kg=data["panel_mass_kg"]["measured"], mesh=mesh, criterion=args.criterion)
         config = fit.config
         print(f"identified plate ({fit.evaluations} modal solutions; notes: {'; '.join(fit.notes)})")
         print("\n".join(fit.table_lines()))

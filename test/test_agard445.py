@@ -321,20 +321,29 @@ def test_flutter_with_the_reports_modes_at_the_two_lowest_mach_numbers(data, con
 @pytest.mark.slow
 def test_no_equivalent_plate_constants_meet_the_frequency_target(data, config):
     """Model updating (vscl_rig.model.structure.updating): E1, E2 and G12 fitted freely (x1/4-x4) to the four
-    measured frequencies, the density from the measured mass. The best homogeneous orthotropic plate of this
-    planform and section still leaves both torsion modes about 3 % off (+3.2 %, -3.1 %; with G13 and G23 free
-    as well, +3.0 % and -2.9 %): the 3 % target for all four modes is at the edge of what any constants can do,
-    traced or fitted (docs/agard445.md, "A plate identified from the measured frequencies")."""
+    measured frequencies, the density from the measured mass. The least-squares fit leaves both torsion modes
+    about 3 % off (+3.2 %, -3.1 %); the minimax fit, which minimises the largest error (what "every frequency
+    within 3 %" asks), gets 3.02 % at best: +3.0 % on the first bending and torsion modes, -3.0 % on the second
+    torsion mode. The 3 % target for all four modes is at the edge of what any constants of a homogeneous
+    orthotropic plate of this planform and section can do, traced or fitted (docs/agard445.md, "A plate
+    identified from the measured frequencies")."""
     from vscl_rig.model.structure.updating import fit_frequencies
 
     measured = np.array(data["natural_frequencies_hz"]["measured"][:4])
-    fit = fit_frequencies(config, measured, ("E1_Pa", "E2_Pa", "G12_Pa"), mass_kg=data["panel_mass_kg"]["measured"])
-    print_table("AGARD 445.6: a plate fitted to the measured frequencies", ["mode", "measured", "start", "fitted",
-                                                                           "err %", "MAC"],
-                [[i + 1, measured[i], fit.start_hz[i], fit.fitted_hz[i], 100 * fit.fitted_error[i], fit.mac[i]]
-                 for i in range(4)])
-    print({k: round(b / a, 4) for k, (a, b) in fit.parameters.items()})
-    assert np.all(fit.mac > 0.98)  # the same four modes
+    fields, mass = ("E1_Pa", "E2_Pa", "G12_Pa"), data["panel_mass_kg"]["measured"]
+    fit = fit_frequencies(config, measured, fields, mass_kg=mass)
+    minimax = fit_frequencies(config, measured, fields, mass_kg=mass, criterion="max")
+    print_table("AGARD 445.6: a plate fitted to the measured frequencies", ["mode", "measured", "start", "lsq",
+                                                                           "err %", "max", "err %", "MAC"],
+                [[i + 1, measured[i], fit.start_hz[i], fit.fitted_hz[i], 100 * fit.fitted_error[i],
+                  minimax.fitted_hz[i], 100 * minimax.fitted_error[i], fit.mac[i]] for i in range(4)])
+    print({k: round(b / a, 4) for k, (a, b) in fit.parameters.items()},
+          {k: round(b / a, 4) for k, (a, b) in minimax.parameters.items()})
+    assert np.all(fit.mac > 0.98) and np.all(minimax.mac > 0.98)  # the same four modes
     assert np.abs(fit.fitted_error[[0, 2]]).max() < 0.03  # the bending modes fit
     # the torsion pair cannot both come within 3 %: their ratio is the plate's (measured 2.585, plate 2.43)
     assert np.abs(fit.fitted_error[[1, 3]]).max() > 0.029
+    # nor can all four with the best largest error: equal and opposite errors of about 3.0 % (modes 1, 2 and 4)
+    worst = np.abs(minimax.fitted_error).max()
+    assert 0.0295 < worst < np.abs(fit.fitted_error).max(), minimax.fitted_error
+    assert np.sum(np.abs(minimax.fitted_error) > worst - 1e-4) >= 3

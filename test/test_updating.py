@@ -74,6 +74,45 @@ def test_a_fit_that_cannot_match_leaves_the_residual_visible(nominal):
     assert np.abs(fit.fitted_error).max() > 0.01
 
 
+@pytest.mark.parametrize("criterion", ["lsq", "max"])
+def test_both_criteria_against_their_closed_forms(nominal, criterion):
+    """The density alone for four frequencies of another plate (this one has one material and no patches, so
+    every frequency is exactly f_i sqrt(rho0 / rho)): with a_i = f_i / target_i and s = sqrt(rho0 / rho) the
+    errors are s a_i - 1, whose sum of squares is least at s = sum(a) / sum(a^2) and whose largest magnitude is
+    least at s = 2 / (max a + min a), where it is (max a - min a) / (max a + min a) (equal and opposite errors
+    of the two extreme modes)."""
+    start = build_structural_model(nominal).frequencies_hz
+    measured = start * np.array([1.02, 0.99, 1.04, 1.0])
+    a = start / measured
+    s = a.sum() / (a**2).sum() if criterion == "lsq" else 2.0 / (a.max() + a.min())
+    fit = fit_frequencies(nominal, measured, ("rho_kg_m3",), criterion=criterion)
+    rho0, rho = fit.parameters["rho_kg_m3"]
+    print(f"\n{criterion}: rho x{rho / rho0:.6f} (closed form x{s**-2:.6f}); errors "
+          f"{np.round(100 * fit.fitted_error, 3)} %; {fit.evaluations} modal solutions")
+    # the fit's tolerances (xtol 1e-10, SLSQP ftol 1e-10) and the 1e-4 finite-difference step: 1e-6 relative
+    assert abs(rho / rho0 * s**2 - 1) < 1e-6
+    assert np.allclose(fit.fitted_error, s * a - 1, atol=1e-7)
+    if criterion == "max":
+        worst = (a.max() - a.min()) / (a.max() + a.min())
+        assert abs(np.abs(fit.fitted_error).max() - worst) < 1e-7
+        assert f"criterion max: largest error {100 * worst:.2f} %" in "\n".join(fit.table_lines())
+
+
+def test_the_minimax_fit_has_the_smaller_largest_error(nominal):
+    """Two fields, four frequencies that no constants match exactly: the minimax fit's largest error is
+    below the least-squares fit's (its start), and it is reached by more than one mode (equal ripple)."""
+    measured = build_structural_model(nominal).frequencies_hz * np.array([1.05, 0.97, 1.0, 1.03])
+    lsq = fit_frequencies(nominal, measured, ("E1_Pa", "G12_Pa"))
+    mm = fit_frequencies(nominal, measured, ("E1_Pa", "G12_Pa"), criterion="max")
+    worst_lsq, worst_mm = np.abs(lsq.fitted_error).max(), np.abs(mm.fitted_error).max()
+    print(f"\nlargest error: lsq {100 * worst_lsq:.3f} % {np.round(100 * lsq.fitted_error, 3)}, "
+          f"max {100 * worst_mm:.3f} % {np.round(100 * mm.fitted_error, 3)}; {mm.evaluations} modal solutions")
+    assert worst_lsq > 0.005  # the frequencies cannot all be matched
+    assert worst_mm < worst_lsq * 0.99
+    assert np.sum(np.abs(mm.fitted_error) > worst_mm - 1e-5) >= 2
+    assert mm.criterion == "max" and mm.as_dict()["criterion"] == "max"
+
+
 @pytest.mark.parametrize("kwargs, message", [
     ({"target_hz": [10.0, -1.0]}, r"measured frequency 2 = -1\.0: must be a positive number"),
     ({"target_hz": []}, "at least one measured frequency"),
@@ -83,6 +122,7 @@ def test_a_fit_that_cannot_match_leaves_the_residual_visible(nominal):
     ({"material": "steel"}, r"material 'steel' is not in updating_test \(it has \['cfrp'\]\)"),
     ({"mass_kg": 0.0}, r"measured mass 0\.0 kg: must be a positive number"),
     ({"parameters": ("rho_kg_m3",), "mass_kg": 1.0}, "do not fit rho_kg_m3 as well"),
+    ({"criterion": "minimax"}, r"criterion 'minimax': one of \['lsq', 'max'\]"),
 ])
 def test_bad_fit_input_names_the_value(nominal, kwargs, message):
     args = {"target_hz": [10.0, 20.0], "parameters": ("E1_Pa",), **kwargs}
@@ -121,6 +161,8 @@ def test_cli_fit_writes_a_config_that_reproduces_the_fit(tmp_path):
     for extra, message in ((["--fit-frequencies", "ten"], "--fit-frequencies 'ten': give comma-separated numbers"),
                            (["--fit-frequencies", "10", "--fit-fields", "E9_Pa"], "'E9_Pa' is not a field"),
                            (["--write-config", str(out)], "go with --fit-frequencies"),
+                           (["--fit-criterion", "max"], "go with --fit-frequencies"),
+                           (["--fit-frequencies", "10", "--fit-criterion", "minimax"], "invalid choice: 'minimax'"),
                            (["--fit-frequencies", "10", "--write-config", str(tmp_path / "x.json")],
                             "the plate config is YAML")):
         bad = _cli("modes", str(plate), *extra)

@@ -37,6 +37,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     fit.add_argument("--fit-material", default=None, metavar="NAME", help="the material (default: the only one)")
     fit.add_argument("--fit-mass", type=float, default=None, metavar="KG",
                      help="measured mass: the density is set so that the plate weighs it, before the fit")
+    fit.add_argument("--fit-criterion", choices=["lsq", "max"], default="lsq",
+                     help="minimise the sum of squares of the relative frequency errors (lsq, default) or the "
+                          "largest of them (max: for a target such as 'every frequency within 3 %%')")
     fit.add_argument("--write-config", default=None, metavar="FILE.yaml", help="write the fitted plate config")
     add_output_flags(p, "the frequencies, mode characters and mesh", "mesh.png, modes.png and thickness.png")
     p.set_defaults(func=run)
@@ -54,8 +57,9 @@ def run(args: argparse.Namespace) -> int:
     fit = None
     if args.fit_frequencies is not None:
         config, fit = _fit(args, config, mesh)
-    elif args.write_config or args.fit_mass is not None or args.fit_material is not None:
-        raise InputError("--write-config, --fit-mass and --fit-material go with --fit-frequencies")
+    elif (args.write_config or args.fit_mass is not None or args.fit_material is not None
+          or args.fit_criterion != "lsq"):
+        raise InputError("--write-config, --fit-mass, --fit-material and --fit-criterion go with --fit-frequencies")
     with step(f"building and solving {config.name}", quiet=quiet):
         model = build_structural_model(config, n_modes=args.modes, mesh=mesh,
                                        include_patches=not args.no_patches, sensor_circuit=args.sensor_circuit)
@@ -123,7 +127,8 @@ def _fit(args: argparse.Namespace, config, mesh):
     if args.write_config and Path(args.write_config).suffix not in (".yaml", ".yml"):
         raise InputError(f"--write-config {args.write_config!r}: the plate config is YAML (.yaml or .yml)")
     with step(f"fitting {', '.join(fields)} of {config.name} to {len(target)} measured frequencies", quiet=args.quiet):
-        fit = fit_frequencies(config, target, fields, material=args.fit_material, mass_kg=args.fit_mass, mesh=mesh)
+        fit = fit_frequencies(config, target, fields, material=args.fit_material, mass_kg=args.fit_mass, mesh=mesh,
+                              criterion=args.fit_criterion)
     for note in fit.notes:
         progress(f"note: {note}", args.quiet)
     if args.write_config:

@@ -3,17 +3,20 @@
 An equivalent plate of a real test article (a wooden wing with holes, a built-up structure) has no
 constants of its own to look up: they are identified from the article's ground vibration test. This module
 does that for a plate config: chosen fields of one material (E1, E2, G12 ...) are scaled so that the plate's
-natural frequencies match measured ones in the least-squares sense of their relative errors, optionally
-after setting the density so that the plate weighs the article's measured mass. Each measured frequency is
-matched to the same mode throughout the fit (by the modal assurance criterion against the starting plate's
-modes, so a bending and a torsion mode that cross keep their identities).
+natural frequencies match measured ones, optionally after setting the density so that the plate weighs the
+article's measured mass. Each measured frequency is matched to the same mode throughout the fit (by the
+modal assurance criterion against the starting plate's modes, so a bending and a torsion mode that cross
+keep their identities). Two criteria on the relative frequency errors: their sum of squares (``"lsq"``, the
+default), or the largest of them (``"max"``, a minimax fit: what a target such as "every frequency within
+3 %" asks; the least-squares solution is its start).
 
 What a fit gives is a calibration: the frequencies it was fitted to are no longer a validation of the model;
 a flutter speed computed with it is still a prediction (docs/agard445.md, "A plate identified from the
 measured frequencies").
 
 Hand-written around :func:`scipy.optimize.least_squares` (trust-region reflective, bounded, finite-difference
-Jacobian) and :func:`scipy.optimize.linear_sum_assignment` (the mode matching): no library updates a plate
+Jacobian), :func:`scipy.optimize.minimize` (SLSQP on the minimax problem's epigraph form: minimise t subject
+to -t <= r_i <= t) and :func:`scipy.optimize.linear_sum_assignment` (the mode matching): no library updates a plate
 config.
 """
 
@@ -22,7 +25,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.optimize import least_squares, linear_sum_assignment
+from scipy.optimize import least_squares, linear_sum_assignment, minimize
 
 from vscl_rig.errors import ConfigError
 from vscl_rig.model.config import IsotropicMaterial, PlateConfig, plate_config_from_dict
@@ -34,6 +37,8 @@ FITTABLE = ("E1_Pa", "E2_Pa", "G12_Pa", "G13_Pa", "G23_Pa", "nu12", "rho_kg_m3",
 MAX_FACTOR = 4.0
 #: Extra modes solved beyond the fitted ones, so that a mode that moves down past another is still found.
 EXTRA_MODES = 3
+#: Fit criteria on the relative frequency errors: sum of squares, largest magnitude.
+CRITERIA = ("lsq", "max")
 
 
 @dataclass(frozen=True)
@@ -50,6 +55,7 @@ class FrequencyFit:
     mac : (n,) MAC of each matched mode against the starting plate's
     mass_kg : (starting plate mass, fitted plate mass)
     evaluations : modal solutions the fit took
+    criterion : ``"lsq"`` or ``"max"`` (see the module docstring)
     """
 
     config: PlateConfig
@@ -63,6 +69,7 @@ class FrequencyFit:
     mass_kg: tuple[float, float]
     evaluations: int
     notes: list[str] = field(default_factory=list)
+    criterion: str = "lsq"
 
     @property
     def start_error(self) -> np.ndarray:
@@ -81,6 +88,9 @@ class FrequencyFit:
                   f"{self.fitted_hz[i]:9.3f} {100 * self.fitted_error[i]:+7.2f}% {self.mac[i]:6.3f}"
                   for i in range(self.target_hz.size)]
         lines.append(f"plate mass {self.mass_kg[0]:.4f} -> {self.mass_kg[1]:.4f} kg")
+        worst = float(np.max(np.abs(self.fitted_error)))
+        rms = float(np.sqrt(np.mean(self.fitted_error**2)))
+        lines.append(f"criterion {self.criterion}: largest error {100 * worst:.2f} %, rms {100 * rms:.2f} %")
         return lines
 
     def as_dict(self) -> dict:
@@ -90,7 +100,7 @@ class FrequencyFit:
                 "fitted_hz": self.fitted_hz.tolist(), "start_error": self.start_error.tolist(),
                 "fitted_error": self.fitted_error.tolist(), "modes": self.modes.tolist(), "mac": self.mac.tolist(),
                 "mass_kg": {"start": self.mass_kg[0], "fitted": self.mass_kg[1]}, "evaluations": self.evaluations,
-                "notes": self.notes}
+                "criterion": self.criterion, "notes": self.notes}
 
 
 def with_material(config: PlateConfig, material: str, values: dict[str, float]) -> PlateConfig:
@@ -112,7 +122,10 @@ def with_density_for_mass(config: PlateConfig, mass_kg: float, mesh: tuple[int, 
     return config, mass
 
 
-def _checked(config: PlateConfig, target_hz, parameters, material: str | None, mass_kg: float | None):
+def _checked(config: PlateConfig, target_hz, parameters, material: str | None, mass_kg: float | None,
+             criterion: str):
+    if criterion not in CRITERIA:
+        raise ConfigError(f"fit: criterion {criterion!r}: one of {list(CRITERIA)}")
     target = np.atleast_1d(np.asarray(target_hz, dtype=float))
     if target.ndim != 1 or target.size == 0:
         raise ConfigError("fit: give at least one measured frequency")
@@ -147,7 +160,8 @@ def _checked(config: PlateConfig, target_hz, parameters, material: str | None, m
 
 def fit_frequencies(config: PlateConfig, target_hz, parameters=("E1_Pa", "E2_Pa", "G12_Pa"),
                     material: str | None = None, mass_kg: float | None = None,
-                    mesh: tuple[int, int] | None = None, tie_shear: bool = True) -> FrequencyFit:
+                    mesh: tuple[int, int] | None = None, tie_shear: bool = True,
+                    criterion: str = "lsq") -> FrequencyFit:
     """Scale material fields of ``config`` so that its first modes have the frequencies ``target_hz``.
 
     Parameters
@@ -161,13 +175,14 @@ def fit_frequencies(config: PlateConfig, target_hz, parameters=("E1_Pa", "E2_Pa"
     mesh : structural mesh override
     tie_shear : when G12 is fitted, G13 and G23 follow it by the same factor (the usual assumption when only
         G12 is known; False keeps them fixed)
+    criterion : ``"lsq"`` (sum of squares of the relative errors) or ``"max"`` (the largest of them)
 
     Raises
     ------
     ConfigError
         A bad frequency, material, field or mass, naming it; a fit that leaves a mode unmatched.
     """
-    target, material, names = _checked(config, target_hz, parameters, material, mass_kg)
+    target, material, names = _checked(config, target_hz, parameters, material, mass_kg, criterion)
     n = target.size
     notes: list[str] = []
     start_config = config
@@ -198,23 +213,29 @@ def fit_frequencies(config: PlateConfig, target_hz, parameters=("E1_Pa", "E2_Pa"
             return None, None  # e.g. a Poisson ratio that makes the material indefinite: the step is refused
         return trial, build_structural_model(trial, n_modes=n + EXTRA_MODES, mesh=mesh)
 
+    solved: dict[tuple[float, ...], np.ndarray] = {}  # the minimax's constraint evaluations repeat points
+
     def residual(log_factor: np.ndarray) -> np.ndarray:
-        _, sm = model_at(log_factor)
-        if sm is None:
-            return np.full(n, 10.0)
-        return _matched(sm, base, n)[0] / target - 1.0
+        key = tuple(float(v) for v in log_factor)
+        if key not in solved:
+            _, sm = model_at(log_factor)
+            solved[key] = np.full(n, 10.0) if sm is None else _matched(sm, base, n)[0] / target - 1.0
+        return solved[key]
 
     bound = np.log(MAX_FACTOR)
     solution = least_squares(residual, np.zeros(len(names)), bounds=(-bound, bound), x_scale=1.0,
                              diff_step=1e-4, xtol=1e-10, ftol=1e-12, gtol=1e-12, max_nfev=200)
-    fitted_config, fitted = model_at(solution.x)
+    x = solution.x
+    if criterion == "max":
+        x = _minimax(residual, x, bound)
+    fitted_config, fitted = model_at(x)
     if fitted_config is None or fitted is None:
         raise ConfigError("fit: the fitted constants do not make a valid material")
     fitted_hz, modes, mac = _matched(fitted, base, n)
     if np.any(mac < 0.7):
         raise ConfigError(f"fit: plate mode(s) {(modes[mac < 0.7] + 1).tolist()} no longer resemble the starting "
                           f"plate's (MAC {np.round(mac[mac < 0.7], 2).tolist()}): the fit changed the modes' nature")
-    at_bound = [name for name, x in zip(names, solution.x, strict=True) if abs(abs(x) - bound) < 1e-6]
+    at_bound = [name for name, xi in zip(names, x, strict=True) if abs(abs(xi) - bound) < 1e-6]
     if at_bound:
         notes.append(f"{at_bound} reached the x{MAX_FACTOR:g} bound of the fit")
     if tied:
@@ -226,7 +247,25 @@ def fit_frequencies(config: PlateConfig, target_hz, parameters=("E1_Pa", "E2_Pa"
                         parameters={k: (float(start_values[k]), float(fitted_values[k])) for k in changed},
                         target_hz=target, start_hz=start_hz, fitted_hz=fitted_hz, modes=modes, mac=mac,
                         mass_kg=(start_mass, plate_mass_kg(fitted.config, fitted.mesh)),
-                        evaluations=evaluations, notes=notes)
+                        evaluations=evaluations, notes=notes, criterion=criterion)
+
+
+def _minimax(residual, x0: np.ndarray, bound: float) -> np.ndarray:
+    """The bounded log-factors that minimise max |residual|, from ``x0``: SLSQP on the epigraph form
+    (variables x and t; minimise t with t - r_i >= 0 and t + r_i >= 0). The start is kept if SLSQP does
+    not improve on it (a non-smooth problem: a mode switch or a refused step can stop it)."""
+    k = x0.size
+    start = float(np.max(np.abs(residual(x0))))
+    gradient = np.zeros(k + 1)
+    gradient[-1] = 1.0
+    result = minimize(lambda z: z[-1], np.append(x0, start), jac=lambda z: gradient, method="SLSQP",
+                      bounds=[(-bound, bound)] * k + [(0.0, None)],
+                      constraints=[{"type": "ineq",
+                                    "fun": lambda z: np.concatenate([z[-1] - residual(z[:-1]),
+                                                                     z[-1] + residual(z[:-1])])}],
+                      options={"ftol": 1e-10, "maxiter": 100, "eps": 1e-4})
+    x = np.clip(result.x[:-1], -bound, bound)
+    return x if float(np.max(np.abs(residual(x)))) < start else x0
 
 
 def _matched(sm, reference, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
