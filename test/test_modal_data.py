@@ -191,3 +191,101 @@ def test_mbdyn_modal_file(tmp_path, cranked, model):
     path.write_text("** nothing here\n")
     with pytest.raises(ConfigError, match="record group 1 is missing"):
         read_mbdyn_fem(path)
+
+
+@pytest.fixture(scope="module")
+def given_model(cranked, model, tmp_path_factory):
+    """Model files of the cranked plate (no patches) built on its own modes and on the same modes given from
+    outside on half its nodes, the tip mid-point not among them (the spline must interpolate there): (own
+    plant, given plant, given report, given model file)."""
+    from vscl_rig.model.build import BuildOptions, build_with_report
+    from vscl_rig.model.modelfile import save_plant_model
+
+    keep = _subset(model)
+    keep = keep[keep != model.tip_node]
+    data = modal_data(cranked, model.nodes_xy[keep], model.mode_w[keep], model.frequencies_hz,
+                      source="the plate's own modes on half its nodes")
+    options = BuildOptions(speeds_m_s=np.arange(20.0, 301.0, 5.0), boxes=(8, 8))
+    own, _ = build_with_report(cranked, options)
+    given, report = build_with_report(cranked, options, modal_data=data)
+    path = tmp_path_factory.mktemp("given_modes") / "given.npz"
+    save_plant_model(given, path)
+    return own, given, report, path
+
+
+def test_a_model_file_on_given_modes_matches_the_plates_own(model, given_model):
+    """``vscl-rig build --modal-data``: the plant model on modes given from outside is that of the plate's own
+    modes (p-k and RFA flutter speeds within the 3 % of the flutter test above; the tip displacement row,
+    splined to the tip mid-point from half the nodes, within 3 % of the row's largest entry, the spline's
+    accuracy on slopes, test_aero_spline), open loop, and
+    its model file says where the modes came from."""
+    from vscl_rig.model.aeroelastic.plant import MODAL_DATA_OPEN_LOOP
+    from vscl_rig.model.modelfile import load_plant_model
+
+    own, given, report, path = given_model
+    print(f"\nown: p-k {own.flutter_speed_m_s:.2f} m/s, RFA {own.build.rfa_flutter_speed_m_s:.2f} m/s; given: p-k "
+          f"{given.flutter_speed_m_s:.2f} m/s, RFA {report.rfa_flutter_speed_m_s:.2f} m/s; tip rows "
+          f"{np.round(own.modal.tip_displacement_row, 4)} / {np.round(given.modal.tip_displacement_row, 4)}")
+    assert own.flutter_speed_m_s is not None and given.flutter_speed_m_s is not None
+    assert abs(given.flutter_speed_m_s / own.flutter_speed_m_s - 1) < 0.03
+    assert abs(report.rfa_flutter_speed_m_s / own.build.rfa_flutter_speed_m_s - 1) < 0.03
+    assert np.allclose(given.tip_position_m, model.tip_xy)
+    row_own, row_given = own.modal.tip_displacement_row, given.modal.tip_displacement_row
+    assert np.abs(row_given - row_own).max() < 0.03 * np.abs(row_own).max()
+    assert np.array_equal(given.modal.tip_force_input, row_given)
+    assert given.n_actuators == 0 and given.n_sensors == 0 and given.schedule is None
+    assert given.open_loop_only == MODAL_DATA_OPEN_LOOP
+    again = load_plant_model(path)
+    record = again.build.modal_data
+    assert record is not None and record["source"] == "the plate's own modes on half its nodes"
+    assert record["modes"] == model.n_modes and len(record["sha256"]) == 64
+    assert again.open_loop_only == MODAL_DATA_OPEN_LOOP and own.build.modal_data is None
+
+
+def test_build_cli_on_given_modes(tmp_path, cranked, model):
+    """The CLI: ``--modal-data`` builds an open-loop model file and reports the modes' provenance; a file on
+    another planform is refused in one line naming the point."""
+    import subprocess
+    import sys
+
+    import yaml
+    from conftest import REPO
+
+    plate = tmp_path / "cranked.yaml"
+    plate.write_text(yaml.safe_dump(cranked.model_dump(mode="json"), sort_keys=False))
+    modes = _json_file(tmp_path, model, _subset(model))
+    cmd = [sys.executable, "-m", "vscl_rig.cli", "build", str(plate), "--modal-data", str(modes), "--boxes", "6x6",
+           "--speeds", "20:300:10", "-o", str(tmp_path / "given.npz"), "--json", "--quiet"]
+    proc = subprocess.run(cmd, capture_output=True, text=True, cwd=REPO, timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    result = json.loads(proc.stdout)
+    assert result["modal_data"]["file"] == str(modes) and result["modal_data"]["modes"] == model.n_modes
+    assert "given from outside" in result["open_loop_only"] and result["schedule_airspeeds_m_s"] is None
+    far = _json_file(tmp_path, model, _subset(model), nodes_xy_m=(model.nodes_xy[_subset(model)] + 5.0).tolist())
+    bad = subprocess.run([*cmd[:6], str(far), *cmd[7:]], capture_output=True, text=True, cwd=REPO, timeout=600)
+    assert bad.returncode == 2 and "outside" in bad.stderr and "Traceback" not in bad.stderr, bad.stderr
+
+
+@pytest.mark.ros
+def test_the_rig_runs_a_model_on_given_modes(given_model, domain, tmp_path):
+    """The open-loop acceptance criterion of the shipped plates, on the model built from given modes: a
+    lockstep ramp through its p-k flutter speed trips within 5 % above it (test_open_loop_plates for the
+    plate's own modes; no --open-loop given: the launcher runs it open loop because it has no schedule)."""
+    import math
+    import os
+
+    from rig_fixtures import run_rig_cli, write_profile
+
+    _, given, _, path = given_model
+    v_flutter = given.flutter_speed_m_s
+    profile = write_profile(tmp_path / "ramp.yaml", round(0.95 * v_flutter), [
+        {"hold": {"duration_s": 0.5}}, {"ramp": {"to_m_s": round(1.15 * v_flutter), "rate_m_s2": 1.0}}])
+    args = ["--model", str(path), "--profile", str(profile), "--lockstep", "--quiet",
+            "--allow-open-loop-above-flutter", "--timeout", "900", "--log-dir", str(tmp_path / "logs")]
+    code, result, stderr = run_rig_cli(args, dict(os.environ), timeout_s=1200)
+    assert code == 0, stderr
+    print(f"\ngiven modes: p-k flutter {v_flutter:.2f} m/s, trip at {result['trip_airspeed_m_s']} m/s, "
+          f"{result['steps']} steps, max tip {result['max_tip_amplitude_m']}")
+    assert "given from outside" in result["open_loop_only"] and not result["controller_enabled"]
+    assert result["tripped"] and v_flutter <= result["trip_airspeed_m_s"] <= 1.05 * v_flutter
+    assert math.isfinite(result["max_tip_amplitude_m"]) and result["max_tip_amplitude_m"] > 0.01

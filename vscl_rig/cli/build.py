@@ -38,6 +38,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--voltage-limit", type=float, default=VOLTAGE_LIMIT_V,
                    help=f"actuator saturation [V] (default {VOLTAGE_LIMIT_V:g})")
     p.add_argument("--no-cache", action="store_true", help="recompute the AICs even if cached")
+    p.add_argument("--modal-data", default=None, metavar="FILE.json",
+                   help="modes given from outside (another code's FE modes, a vibration test; format in docs/spec.md "
+                        "section 3) in place of the plate's, on its planform: an open-loop model (the modes carry "
+                        "no actuator or sensor coupling)")
     add_output_flags(p, "the model file's path, hash and flutter summary")
     p.set_defaults(func=run)
 
@@ -55,8 +59,14 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.output)
     if out.suffix != ".npz":
         raise InputError(f"-o/--output: the model file must end in .npz, got {str(out)!r}")
+    given = None
+    if args.modal_data is not None:
+        from vscl_rig.model.structure.modal_data import load_modal_data
+
+        given = load_modal_data(args.modal_data, config)
     with step(f"building the plant model of {config.name}", quiet=args.quiet):
-        plant, report = build_with_report(config, options, progress=lambda m: progress(m, args.quiet))
+        plant, report = build_with_report(config, options, progress=lambda m: progress(m, args.quiet),
+                                          modal_data=given)
     sha = save_plant_model(plant, out)
     result = {
         "path": str(out),
@@ -76,6 +86,7 @@ def run(args: argparse.Namespace) -> int:
         "boxes": list(report.flutter.gaf.boxes),
         "kernel": report.flutter.gaf.kernel,
         "mesh_convergence": report.mesh_convergence,
+        "modal_data": None if given is None else {"file": str(args.modal_data), **given.provenance()},
     }
     if args.json:
         print_json(result)

@@ -53,10 +53,18 @@ from vscl_rig.model.aeroelastic.flutter import (
     structural_damping_matrix,
 )
 from vscl_rig.model.aeroelastic.modal import ModalModel
-from vscl_rig.model.aeroelastic.plant import BuildRecord, ControllerSchedule, PlantModel, ScheduleCheck, zoh
+from vscl_rig.model.aeroelastic.plant import (
+    MODAL_DATA_OPEN_LOOP,
+    BuildRecord,
+    ControllerSchedule,
+    PlantModel,
+    ScheduleCheck,
+    zoh,
+)
 from vscl_rig.model.config import PlateConfig, config_sha256, config_yaml, load_plate_config
 from vscl_rig.model.control import design as cd
 from vscl_rig.model.defaults import MODEL_SPEEDS, RFA_LAGS, RIG_SIGMA_1_S, VOLTAGE_LIMIT_V
+from vscl_rig.model.structure.modal_data import ModalData
 
 
 @dataclass
@@ -259,13 +267,13 @@ def delay_margin_steps(plant: PlantModel, design: LoopDesign, airspeed_m_s: floa
 
 
 def build_plant_model(config: PlateConfig | str | Path, options: BuildOptions | None = None,
-                      progress=None) -> PlantModel:
+                      progress=None, modal_data: ModalData | None = None) -> PlantModel:
     """Everything the rig needs for one plate (see module docstring); see :func:`build_with_report`."""
-    return build_with_report(config, options, progress)[0]
+    return build_with_report(config, options, progress, modal_data)[0]
 
 
 def build_with_report(config: PlateConfig | str | Path, options: BuildOptions | None = None,
-                      progress=None) -> tuple[PlantModel, BuildReport]:
+                      progress=None, modal_data: ModalData | None = None) -> tuple[PlantModel, BuildReport]:
     """Everything the rig needs for one plate (see module docstring), and the build's report.
 
     Parameters
@@ -273,6 +281,11 @@ def build_with_report(config: PlateConfig | str | Path, options: BuildOptions | 
     config : PlateConfig or path of a plate YAML
     options : BuildOptions
     progress : callable(str), optional, for progress lines
+    modal_data : modes given from outside (:mod:`vscl_rig.model.structure.modal_data`) in place of the plate's
+        own (on the config's planform, which still gives the boxes, the flow and the reference chord). They
+        carry no actuator or sensor coupling, so the model is open loop; the tip force and displacement are
+        those of the planform's tip mid-point, splined from the given shapes. The build record keeps where
+        they came from (``modal_data``).
 
     Returns
     -------
@@ -285,8 +298,14 @@ def build_with_report(config: PlateConfig | str | Path, options: BuildOptions | 
     options = options or BuildOptions()
     options.check()
     timings = {}
+    if modal_data is not None:
+        if modal_data.config is not config and config_sha256(modal_data.config) != config_sha256(config):
+            raise InputError(f"modal_data: given on plate {modal_data.config.name!r}'s planform, "
+                             f"not on {config.name!r}")
+        say(f"modes given from outside: {modal_data.n_modes} at {modal_data.nodes_xy.shape[0]} points "
+            f"({modal_data.source or 'no source given'})")
     say(f"modes, Qhh and p-k of {config.name} ({len(options.speeds_m_s)} airspeeds)")
-    fa, mesh_report = _flutter_analysis(config, options, say)
+    fa, mesh_report = _flutter_analysis(config, options, say, modal_data)
     timings.update(fa.timings_s)
     sm, gaf, pk = fa.structural_model, fa.gaf, fa.result
     damping = structural_damping_matrix(sm.modal_stiffness, config_damping_g(config, sm.n_modes))
@@ -308,7 +327,7 @@ def build_with_report(config: PlateConfig | str | Path, options: BuildOptions | 
     t0 = time.perf_counter()
     schedule: ControllerSchedule | None = None
     checks: list[ScheduleCheck] = []
-    why_open = plant.patches_missing
+    why_open = MODAL_DATA_OPEN_LOOP if modal_data is not None else plant.patches_missing
     if why_open:
         say(f"no controller schedule: {why_open} (an open-loop model)")
     else:
@@ -318,22 +337,24 @@ def build_with_report(config: PlateConfig | str | Path, options: BuildOptions | 
         build_options={k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in asdict(options).items()},
         rfa_max_error=rfa.max_error, rfa_flutter_speed_m_s=rfa_flutter, schedule_checks=tuple(checks),
         closed_loop_verified_max_m_s=verified_max_speed(checks),
-        boxes=(int(gaf.boxes[0]), int(gaf.boxes[1])), mesh_convergence=mesh_report)
+        boxes=(int(gaf.boxes[0]), int(gaf.boxes[1])), mesh_convergence=mesh_report,
+        modal_data=None if modal_data is None else modal_data.provenance())
     # the open-loop plant served the checks above; the model handed on is a new, complete record
     plant = replace(plant, schedule=schedule, build=record)
     return plant, BuildReport(timings, rfa.max_error, rfa_flutter, checks, fa, mesh_report)
 
 
-def _flutter_analysis(config: PlateConfig, options: BuildOptions,
-                      say: Callable[[str], None]) -> tuple[FlutterAnalysis, dict | None]:
+def _flutter_analysis(config: PlateConfig, options: BuildOptions, say: Callable[[str], None],
+                      modal_data: ModalData | None = None) -> tuple[FlutterAnalysis, dict | None]:
     """Modes, Qhh and p-k on the options' boxes, or on the converged box mesh (with its sequence)."""
     auto = config.aero.boxes_auto if options.boxes_auto is None else options.boxes_auto
     if auto:
         convergence = mesh_convergence(config, options.speeds_m_s, base_boxes=options.boxes, progress=say,
-                                       use_cache=options.use_cache, kernel=options.kernel)
+                                       use_cache=options.use_cache, kernel=options.kernel,
+                                       structural_model=modal_data)
         return convergence.analysis, convergence.as_dict()
     return flutter_analysis(config, options.speeds_m_s, boxes=options.boxes, use_cache=options.use_cache,
-                            kernel=options.kernel), None
+                            kernel=options.kernel, structural_model=modal_data), None
 
 
 def _open_loop_plant(config: PlateConfig, modal: ModalModel, fa: FlutterAnalysis, rfa: RfaFit, speeds: np.ndarray,

@@ -60,6 +60,7 @@ from vscl_rig.errors import InputError, ModelError
 from vscl_rig.model.aero.dlm import AeroGrid, AeroInput, build_aero_grid, normalwash_matrices
 from vscl_rig.model.aero.spline import ModalSpline, spline_structural_model
 from vscl_rig.model.structure.assembly import StructuralModel
+from vscl_rig.model.structure.modal_data import ModalData
 
 GAF_CACHE_VERSION = "gaf-1"
 AIC_CACHE_VERSION = "aic-1"
@@ -422,7 +423,7 @@ def _inputs_hash(grid: AeroGrid, modal: ModalSpline, k: np.ndarray, mach: float,
     return h.hexdigest()
 
 
-def compute_gaf(structural_model: StructuralModel, k_list, aero: AeroInput | None = None, *,
+def compute_gaf(structural_model: StructuralModel | ModalData, k_list, aero: AeroInput | None = None, *,
                 mach: float | None = None, grid: AeroGrid | None = None, boxes: tuple[int, int] | None = None,
                 method: str | None = None, spline: str | None = None, use_cache: bool = True,
                 kernel: str | None = None) -> GafTable:

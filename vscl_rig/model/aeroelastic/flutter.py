@@ -52,6 +52,7 @@ from vscl_rig.model.aero.dlm import AeroInput
 from vscl_rig.model.aero.gaf import ExtrapolationWarning, GafTable, compute_gaf, k_list_for
 from vscl_rig.model.config import PlateConfig
 from vscl_rig.model.structure.assembly import StructuralModel, build_structural_model
+from vscl_rig.model.structure.modal_data import ModalData
 
 REAL_ROOT_TOL = 1e-6  # |Im(p)| / omega_ref below this is a real root
 G_NOISE = 1e-6  # |g| below this on both sides of a sign change is round-off, not a crossing
@@ -595,7 +596,7 @@ def static_divergence_speed(modal_stiffness, gaf: GafTable, rho: float) -> float
 class FlutterAnalysis:
     """Everything a flutter run produced: the structural model, the Qhh table, the p-k result, timings."""
 
-    structural_model: StructuralModel
+    structural_model: StructuralModel | ModalData
     gaf: GafTable
     result: PkResult
     timings_s: dict = field(default_factory=dict)
@@ -617,7 +618,7 @@ def config_damping_g(config, n_modes: int):
 def flutter_analysis(config: PlateConfig, speeds_m_s, n_modes: int | None = None, mach: float | None = None,
                      rho: float | None = None, damping_g=None, boxes: tuple[int, int] | None = None,
                      k_list=None, method: str = "parabolic", spline: str | None = None,
-                     use_cache: bool = True, structural_model: StructuralModel | None = None,
+                     use_cache: bool = True, structural_model: StructuralModel | ModalData | None = None,
                      refine: bool = True, kernel: str | None = None) -> FlutterAnalysis:
     """Plate config -> modes -> Qhh(k) -> p-k sweep and crossings.
 

@@ -134,6 +134,10 @@ class ScheduleCheck:
     max_gain_v: float
 
 
+#: Why a model on modes given from outside is open loop.
+MODAL_DATA_OPEN_LOOP = "its modes were given from outside, without actuator or sensor couplings"
+
+
 @dataclass(frozen=True)
 class BuildRecord:
     """How the model file was built and what the build verified (stored as JSON in the model file).
@@ -148,6 +152,8 @@ class BuildRecord:
         plant is verified stable (None: not even at the lowest)
     boxes : DLM boxes (chordwise, spanwise) of the generalized forces
     mesh_convergence : the ``--boxes auto`` sequence (JSON), when used
+    modal_data : where the modes came from when they were given from outside (``source``, ``sha256`` of
+        the shapes and frequencies, ``modes``, ``points``; :meth:`ModalData.provenance`), else None
     """
 
     build_options: dict[str, Any]
@@ -157,6 +163,7 @@ class BuildRecord:
     closed_loop_verified_max_m_s: float | None
     boxes: tuple[int, int] | None = None
     mesh_convergence: dict[str, Any] | None = None
+    modal_data: dict[str, Any] | None = None
 
     def to_json(self, natural_frequencies_hz: np.ndarray) -> dict[str, Any]:
         """The model file's JSON (keys as written since format version 1, the frequencies included)."""
@@ -166,7 +173,7 @@ class BuildRecord:
                 "closed_loop_verified_max_m_s": self.closed_loop_verified_max_m_s,
                 "natural_frequencies_hz": np.asarray(natural_frequencies_hz, dtype=float).tolist(),
                 "boxes": None if self.boxes is None else list(self.boxes),
-                "mesh_convergence": self.mesh_convergence}
+                "mesh_convergence": self.mesh_convergence, "modal_data": self.modal_data}
 
     @classmethod
     def from_json(cls, data: dict[str, Any]) -> BuildRecord | None:
@@ -182,7 +189,7 @@ class BuildRecord:
                    rfa_flutter_speed_m_s=data.get("rfa_flutter_speed_m_s"), schedule_checks=checks,
                    closed_loop_verified_max_m_s=data.get("closed_loop_verified_max_m_s"),
                    boxes=None if boxes is None else (int(boxes[0]), int(boxes[1])),
-                   mesh_convergence=data.get("mesh_convergence"))
+                   mesh_convergence=data.get("mesh_convergence"), modal_data=data.get("modal_data"))
 
 
 @dataclass(frozen=True)
@@ -275,6 +282,8 @@ class PlantModel:
         """Why this plate cannot have the observer-based controller (None when it can): the controller
         needs at least one actuator patch (its input) and one sensor patch (its measurement)."""
         missing = [what for what, n in (("actuator", self.n_actuators), ("sensor", self.n_sensors)) if n == 0]
+        if missing and self.build is not None and self.build.modal_data is not None:
+            return MODAL_DATA_OPEN_LOOP
         return f"the plate has no {' and no '.join(missing)} patch" if missing else None
 
     @property

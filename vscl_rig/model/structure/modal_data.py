@@ -63,6 +63,49 @@ class ModalData(ModalFrequencies):
     frequencies_hz: np.ndarray
     source: str = ""
 
+    # ----------------------------------------------------------- what the rig's plant model needs
+    # (the same names as StructuralModel's, so that ModalModel.from_structural takes either)
+
+    @property
+    def tip_xy(self) -> np.ndarray:
+        """The mid-point of the planform's tip edge [m] (where the plate model's tip node is): the rig's tip
+        force acts and its tip displacement is measured there."""
+        quad = planform_quads(self.config.planform)[-1]  # root-leading, root-trailing, tip-trailing, tip-leading
+        return 0.5 * (quad[2] + quad[3])
+
+    @property
+    def tip_displacement_row(self) -> np.ndarray:
+        """w_tip = row @ q, (n,): the shapes splined to :attr:`tip_xy` (infinite-plate spline, as to the boxes)."""
+        from vscl_rig.model.aero.spline import infinite_plate_spline
+
+        return (infinite_plate_spline(self.nodes_xy, self.tip_xy[None, :]) @ self.mode_w)[0]
+
+    @property
+    def tip_force_modal(self) -> np.ndarray:
+        """Modal force of a unit +Z tip force, (n,): the tip displacement row (mass-normalised shapes)."""
+        return self.tip_displacement_row
+
+    @property
+    def modal_actuator_input(self) -> np.ndarray:
+        """(n, 0): modes given from outside carry no actuator coupling (the model is open loop)."""
+        return np.zeros((self.n_modes, 0))
+
+    @property
+    def modal_sensor_output(self) -> np.ndarray:
+        """(0, n): nor any sensor coupling."""
+        return np.zeros((0, self.n_modes))
+
+    def provenance(self) -> dict:
+        """Where the modes came from, for a model file's build record: the source text, the modes and points,
+        and the SHA-256 of the points, the mass-normalised shapes and the frequencies (float64 bytes)."""
+        import hashlib
+
+        digest = hashlib.sha256()
+        for array in (self.nodes_xy, self.mode_w, self.frequencies_hz):
+            digest.update(np.ascontiguousarray(array, dtype=np.float64).tobytes())
+        return {"source": self.source, "modes": self.n_modes, "points": int(self.nodes_xy.shape[0]),
+                "frequencies_hz": self.frequencies_hz.tolist(), "sha256": digest.hexdigest()}
+
     def truncated(self, n_modes: int) -> ModalData:
         """The first ``n_modes`` modes."""
         if not 1 <= n_modes <= self.n_modes:
