@@ -150,6 +150,10 @@ UP_CASES = {
     "pulses closer than 4 widths": (["--excitation-pulses", "500",
                                      "--param", "controller.excitation_pulse_period_s=0.01"],
                                     ["excitation_pulse_period_s=0.01", "at least 4 pulse widths"]),
+    "tip pulses narrower than a step": (["--tip-excitation-pulses", "10",
+                                         "--param", "plant.tip_excitation_pulse_width_s=0.0001"],
+                                        ["plant parameter tip_excitation_pulse_width_s=0.0001",
+                                         "at least one sample"]),
 }
 
 

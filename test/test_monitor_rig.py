@@ -11,6 +11,10 @@ initial tip displacement and 1 N rms white tip-force noise; no added excitation 
 - bkwd2 open loop with ``--envelope-protection`` (another plate) and AFC pulse excitation
   (``--excitation-pulses 1000``: 5 ms pulses of 1000 V, random sign, every 0.5 s on average): holds at
   0.90-1.00 x, never trips, tip below 2 mm, and the predictions up to the hold meet the accuracy targets;
+- the AGARD 445.6 wing on the report's own FE modes (``vscl-rig build --modal-data``: no patches, so open
+  loop, nothing to excite it with but the rig's tip exciter), ramp 140 -> 180 m/s at 1 m/s^2 with
+  ``--envelope-protection`` and tip-force pulses (``--tip-excitation-pulses 30``: 5 ms pulses of 30 N,
+  random sign, every 0.5 s on average): holds at 0.95-1.00 x, never trips;
 - frwd1 open loop, ramp 60 -> 120 m/s (static divergence at 109.0 m/s p-k), monitor: a divergence is
   predicted before 0.8 x the divergence speed, no flutter is reported, and the p-k divergence speed is
   inside every interval.
@@ -245,3 +249,31 @@ def test_frwd1_divergence_is_recognised(models, ros_env, tmp_path_factory):
     # every interval on the way up (before: outside 14 of 34 at 0.70-0.85 x)
     outside = [p for p in div if not p["low_m_s"] <= v_d <= (p["high_m_s"] or math.inf)]
     assert not outside, outside
+
+
+def test_tip_exciter_lets_the_monitor_protect_a_wing_on_given_modes(ros_env, tmp_path):
+    """The AGARD 445.6 weakened wing flown on the report's FE modes (the config's flow: air at sea level,
+    Mach 0; p-k flutter 173.2 m/s), a model with no actuator: the rig's tip exciter (30 N pulses at the tip
+    mid-point, free decays in between) is what the monitor identifies from. Measured: held at 171.6 m/s
+    (0.991 x), max tip 5.1 mm (the pulses' own response), no trip. Without the exciter, the same ramp with
+    the rig's disturbance alone (1 N rms white tip force) tripped at 175.3 m/s (1.012 x) with no hold; with
+    10 N pulses it tripped at 173.6 m/s as the hold came (docs/analysis.md, "Tip exciter")."""
+    model = tmp_path / "agard_yates.npz"
+    _run([*VSCL_RIG, "build", "agard445_weakened", "--modal-data", ROOT / "test/data/agard445_6_yates_modes.json",
+          "-o", model, "--json"], ros_env)
+    profile = tmp_path / "ramp.yaml"
+    profile.write_text("initial_airspeed_m_s: 140.0\nsegments:\n  - ramp: {to_m_s: 180.0, rate_m_s2: 1.0}\n")
+    res = _run([*VSCL_RIG, "up", "--model", model, "--lockstep", "--json", "--quiet", "--timeout", "1200",
+                "--profile", profile, "--log-dir", tmp_path / "logs", "--envelope-protection",
+                "--allow-open-loop-above-flutter", "--tip-excitation-pulses", "30"], ros_env)
+    s = json.loads(res.stdout)
+    v_f = s["flutter_speed_m_s"]
+    _table(_rising_predictions(s), v_f)
+    print(f"AGARD 445.6 on the report's modes held at {s['hold_airspeed_m_s']} m/s = "
+          f"{(s['hold_airspeed_m_s'] or math.nan) / v_f:.3f} x p-k {v_f:.2f} m/s: {s['hold_reason']}; "
+          f"max tip {1e3 * s['max_tip_amplitude_m']:.3f} mm; tip pulses {s['monitor']['tip_excitation_pulse_n']} N")
+    assert "given from outside" in s["open_loop_only"]
+    assert s["monitor"]["tip_excitation_pulse_n"] == 30.0 and s["monitor"]["excitation_pulse_v"] == 0.0
+    assert s["held"] and not s["tripped"] and s["hold_reason"].startswith("envelope protection: ")
+    assert 0.95 * v_f <= s["hold_airspeed_m_s"] <= 1.00 * v_f
+    assert s["monitor"]["lockstep"] is True and s["monitor"]["lockstep_timeouts"] == 0

@@ -45,6 +45,32 @@ def test_plant_step_equals_model_discretisation(model):
     assert sim.time_ns == 1_000_000
 
 
+def test_plant_tip_exciter_adds_its_pulses_to_the_tip_force(model):
+    """The rig's tip exciter: each step's tip force is the held tip force plus the exciter's pulse of that
+    step (an Excitation of one signal on the plant's steps), so the state follows x+ = Ad x + Bd [v; F + p_k]
+    with p_k the pulse train on its own (width, spacing and sign are test_excitation's)."""
+    from vscl_rig.rig.core.excitation import Excitation
+
+    n = 3000
+    sim = PlantSimulator(model, 1000.0, airspeed_quantum_m_s=0.0)
+    sim.tip_excitation = Excitation(1, sim.dt_ns, 0.0, 20.0, 0.005, 0.5, seed=9, prefix="tip_excitation_", unit="n")
+    sim.set_airspeed(180.0)
+    sim.tip_force_n = 0.3
+    pulses = np.array([Excitation(1, sim.dt_ns, 0.0, 20.0, 0.005, 0.5, seed=9).command(k * sim.dt_ns, np.inf)[0]
+                       for k in range(n)])
+    assert np.count_nonzero(pulses) >= 5 * 5 and set(np.unique(pulses)) <= {-20.0, 0.0, 20.0}
+    Ad, Bd = model.discrete(180.0, 1e-3)
+    x = np.zeros(model.n_states)
+    for k in range(n):
+        sim.step()
+        x = Ad @ x + Bd @ np.array([0.0, 0.3 + pulses[k]])
+    np.testing.assert_allclose(sim.x, x, rtol=1e-9, atol=1e-15)
+    with pytest.raises(ConfigError, match="tip_excitation_pulse_width_s=0.0001: must be at least one sample"):
+        Excitation(1, sim.dt_ns, 0.0, 20.0, 1e-4, prefix="tip_excitation_", unit="n")
+    with pytest.raises(ConfigError, match="tip_excitation_pulse_n=-1.0"):
+        Excitation(1, sim.dt_ns, 0.0, -1.0, prefix="tip_excitation_", unit="n")
+
+
 def test_plant_cache_quantises_airspeed(model):
     sim = PlantSimulator(model, 1000.0, airspeed_quantum_m_s=0.01)
     for v in np.linspace(180.0, 180.004, 9):  # all round to 180.00

@@ -40,6 +40,16 @@
     tip_force_noise_rms_n: 1.0
     # seed of the tip-force noise (numpy default_rng)
     noise_seed: 1
+    # the rig's tip exciter: rectangular tip-force pulses of this amplitude, random sign, for identification (0 = none; any plate, with or without patches) (run time: yes)
+    tip_excitation_pulse_n: 0.0
+    # the rig's tip exciter: white random tip force, rms N per step (0 = none; adds to the pulses and to the disturbance noise) (run time: yes)
+    tip_excitation_rms_n: 0.0
+    # width of the tip exciter's pulses, s
+    tip_excitation_pulse_width_s: 0.005
+    # mean interval of the tip exciter's pulses, s (each drawn from 0.75-1.25 x; at least 4 widths)
+    tip_excitation_pulse_period_s: 0.5
+    # seed of the tip exciter (numpy default_rng)
+    tip_excitation_seed: 5
     # tip displacement treated as divergence (state frozen, rig trips)
     divergence_limit_m: 1.0
     # wall time between /diagnostics messages

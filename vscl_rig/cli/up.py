@@ -185,6 +185,7 @@ def run(args) -> int:
                             monitor=args.monitor, envelope_protection=args.envelope_protection,
                             protection_margin=args.protection_margin, excitation_rms_v=args.excitation,
                             excitation_pulse_v=args.excitation_pulses,
+                            tip_excitation_pulse_n=args.tip_excitation_pulses,
                             hold_timeout_s=args.hold_timeout, restart_engage_timeout_s=args.restart_timeout,
                             restart_max_attempts=args.restart_attempts)
     launcher = RigLauncher(options)  # checks every node's parameters
@@ -288,5 +289,8 @@ def add_parser(subparsers) -> None:
     p.add_argument("--excitation-pulses", type=_non_negative, default=0.0, metavar="V",
                    help="open loop: AFC actuator pulses of this amplitude for identification (5 ms, random sign, "
                         "every 0.5 s on average; controller excitation_pulse_*; default 0)")
+    p.add_argument("--tip-excitation-pulses", type=_non_negative, default=0.0, metavar="N",
+                   help="the rig's tip exciter: tip-force pulses of this amplitude for identification, on any plate "
+                        "(5 ms, random sign, every 0.5 s on average; plant tip_excitation_pulse_*; default 0)")
     add_output_flags(p, "the run's result (at the end)", progress_what="progress")
     p.set_defaults(func=run)

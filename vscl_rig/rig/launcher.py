@@ -228,6 +228,10 @@ class LaunchOptions:
     excitation_pulse_v : float
         Open loop: rectangular actuator voltage pulses of random sign (controller ``excitation_pulse_v``,
         width ``excitation_pulse_width_s``, every ``excitation_pulse_period_s`` on average), V.
+    tip_excitation_pulse_n : float
+        The rig's tip exciter, open or closed loop, any plate: rectangular tip-force pulses of random sign
+        (plant ``tip_excitation_pulse_n``, width ``tip_excitation_pulse_width_s``, every
+        ``tip_excitation_pulse_period_s`` on average), N.
     cpu_affinity : str
         "auto": on a host with 2 or 3 usable CPUs pin the plant and the tunnel to one and the sensor
         and the controller to another (:func:`auto_cpu_layout`); "off": let the kernel place them.
@@ -283,6 +287,7 @@ class LaunchOptions:
     protection_margin: float | None = None
     excitation_rms_v: float = 0.0
     excitation_pulse_v: float = 0.0
+    tip_excitation_pulse_n: float = 0.0
     restart_engage_timeout_s: float = 20.0
     restart_max_attempts: int = 3
     hold_timeout_s: float | None = None
@@ -619,6 +624,8 @@ class RigLauncher:
     def _plant_parameters(self) -> dict[str, Any]:
         # the launcher bounds the start itself (--startup-timeout, exit 5, with every node's state)
         params: dict[str, Any] = {"time_policy": self.options.time_policy, "prestart_timeout_s": 0.0}
+        if self.options.tip_excitation_pulse_n:
+            params["tip_excitation_pulse_n"] = float(self.options.tip_excitation_pulse_n)
         if self.options.lockstep and self.monitor_on:  # the tunnel may wait this long for the monitor: so may the plant
             params["lockstep_timeout_s"] = max(self.param_value("plant", "lockstep_timeout_s"),
                                                self.param_value("tunnel", "monitor_sync_timeout_s") + 5.0)
@@ -698,17 +705,26 @@ class RigLauncher:
         return float(next(s.default for s in NODE_PARAMS[node] if s.name == key))
 
     def _check_excitation(self) -> None:
-        """The controller's pulse-excitation parameters checked as the node will check them, so that a bad
-        combination is one line before anything starts, not a controller that dies at its start."""
+        """The controller's and the plant's tip exciter's pulse parameters checked as the nodes will check
+        them, so that a bad combination is one line before anything starts, not a node that dies at its
+        start."""
         pulse_v = self.options.excitation_pulse_v or self.param_value("controller", "excitation_pulse_v")
-        if not pulse_v or self.model.n_actuators == 0:
-            return
-        try:
-            Excitation(self.model.n_actuators, int(round(1e9 / self.sample_rate_hz())), 0.0, pulse_v,
-                       self.param_value("controller", "excitation_pulse_width_s"),
-                       self.param_value("controller", "excitation_pulse_period_s"))
-        except ConfigError as exc:
-            raise InputError(f"controller parameter {exc}") from None
+        if pulse_v and self.model.n_actuators > 0:
+            try:
+                Excitation(self.model.n_actuators, int(round(1e9 / self.sample_rate_hz())), 0.0, pulse_v,
+                           self.param_value("controller", "excitation_pulse_width_s"),
+                           self.param_value("controller", "excitation_pulse_period_s"))
+            except ConfigError as exc:
+                raise InputError(f"controller parameter {exc}") from None
+        tip_n = self.options.tip_excitation_pulse_n or self.param_value("plant", "tip_excitation_pulse_n")
+        if tip_n:
+            try:
+                Excitation(1, int(round(1e9 / self.param_value("plant", "rate_hz"))), 0.0, tip_n,
+                           self.param_value("plant", "tip_excitation_pulse_width_s"),
+                           self.param_value("plant", "tip_excitation_pulse_period_s"), prefix="tip_excitation_",
+                           unit="n")
+            except ConfigError as exc:
+                raise InputError(f"plant parameter {exc}") from None
 
     def sample_rate_hz(self) -> float:
         """The sensor's sample rate: its ``sample_rate_hz``, or the plant's step rate when that is 0."""
@@ -1153,6 +1169,8 @@ class RigLauncher:
                 "compute_p50_s": _float(m, "compute_p50_s"), "compute_max_s": _float(m, "compute_max_s"),
                 "cpu_s": _float(m, "cpu_s"), "excitation_rms_v": self.options.excitation_rms_v,
                 "excitation_pulse_v": self.options.excitation_pulse_v,
+                "tip_excitation_pulse_n": self.options.tip_excitation_pulse_n
+                or self.param_value("plant", "tip_excitation_pulse_n"),
                 "lockstep": bool(tunnel.get("monitor_sync")),
                 "lockstep_waits": int(_float(tunnel, "monitor_waits") or 0),
                 "lockstep_wait_s": _float(tunnel, "monitor_wait_s"),

@@ -32,20 +32,23 @@ import numpy as np
 from vscl_rig.errors import ConfigError
 
 
-def check_pulses(pulse_width_s: float, pulse_period_s: float, sample_period_s: float) -> None:
-    """Raise :class:`ConfigError` (naming the parameter and value) unless pulses of ``pulse_width_s`` at a
-    mean interval of ``pulse_period_s`` can be made at this sample interval: at least one sample wide,
-    at least 4 widths apart (checked where the pulses are switched on, at the start or at run time)."""
+def check_pulses(pulse_width_s: float, pulse_period_s: float, sample_period_s: float,
+                 prefix: str = "excitation_") -> None:
+    """Raise :class:`ConfigError` (naming the parameter ``<prefix>pulse_width_s`` or ``..._period_s`` and
+    the value) unless pulses of ``pulse_width_s`` at a mean interval of ``pulse_period_s`` can be made at
+    this sample interval: at least one sample wide, at least 4 widths apart (checked where the pulses are
+    switched on, at the start or at run time)."""
     if not (math.isfinite(pulse_width_s) and pulse_width_s >= sample_period_s):
-        raise ConfigError(f"excitation_pulse_width_s={pulse_width_s!r}: must be at least one sample "
+        raise ConfigError(f"{prefix}pulse_width_s={pulse_width_s!r}: must be at least one sample "
                           f"({sample_period_s:g} s)")
     if not (math.isfinite(pulse_period_s) and pulse_period_s >= 4 * pulse_width_s):
-        raise ConfigError(f"excitation_pulse_period_s={pulse_period_s!r}: must be at least 4 pulse widths "
+        raise ConfigError(f"{prefix}pulse_period_s={pulse_period_s!r}: must be at least 4 pulse widths "
                           f"({4 * pulse_width_s:g} s)")
 
 
 class Excitation:
-    """The excitation voltages of ``n_actuators`` actuators (see the module docstring).
+    """The excitation voltages of ``n_actuators`` actuators (see the module docstring), or of any other
+    input: the plant's tip exciter uses it for a force (``unit="n"``, parameters ``tip_excitation_*``).
 
     Parameters
     ----------
@@ -54,18 +57,21 @@ class Excitation:
     white_rms_v : rms of the white random voltage, V (0 = none)
     pulse_v, pulse_width_s, pulse_period_s : amplitude (0 = none), width and mean interval of the pulses
     seed : of both signals (numpy default_rng)
+    prefix, unit : name the parameters in error messages: ``<prefix>rms_<unit>``, ``<prefix>pulse_<unit>``,
+        ``<prefix>pulse_width_s``, ``<prefix>pulse_period_s``
     """
 
     def __init__(self, n_actuators: int, sample_period_ns: int, white_rms_v: float = 0.0, pulse_v: float = 0.0,
-                 pulse_width_s: float = 0.005, pulse_period_s: float = 0.5, seed: int = 3):
-        for name, value in (("rms_v", white_rms_v), ("pulse_v", pulse_v)):
+                 pulse_width_s: float = 0.005, pulse_period_s: float = 0.5, seed: int = 3,
+                 prefix: str = "excitation_", unit: str = "v"):
+        for name, value in ((f"rms_{unit}", white_rms_v), (f"pulse_{unit}", pulse_v)):
             if not (math.isfinite(value) and value >= 0):
-                raise ConfigError(f"excitation_{name}={value!r}: must be a number >= 0")
+                raise ConfigError(f"{prefix}{name}={value!r}: must be a number >= 0")
         if sample_period_ns <= 0:
             raise ConfigError(f"sample_period_ns={sample_period_ns!r}: must be > 0")
         self.dt_s = sample_period_ns * 1e-9
         if pulse_v > 0:
-            check_pulses(pulse_width_s, pulse_period_s, self.dt_s)
+            check_pulses(pulse_width_s, pulse_period_s, self.dt_s, prefix)
         self.n_actuators = n_actuators
         self.period_ns = int(sample_period_ns)
         self.white_rms_v = float(white_rms_v)

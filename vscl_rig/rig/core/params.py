@@ -260,6 +260,15 @@ PLANT_PARAMS = [
     ParamSpec("tip_force_noise_rms_n", 1.0, "white tip-force disturbance, rms N per step",
               non_negative, runtime=True),
     ParamSpec("noise_seed", 1, "seed of the tip-force noise (numpy default_rng)"),
+    ParamSpec("tip_excitation_pulse_n", 0.0, "the rig's tip exciter: rectangular tip-force pulses of this amplitude, "
+              "random sign, for identification (0 = none; any plate, with or without patches)", non_negative,
+              runtime=True),
+    ParamSpec("tip_excitation_rms_n", 0.0, "the rig's tip exciter: white random tip force, rms N per step "
+              "(0 = none; adds to the pulses and to the disturbance noise)", non_negative, runtime=True),
+    ParamSpec("tip_excitation_pulse_width_s", 0.005, "width of the tip exciter's pulses, s", positive),
+    ParamSpec("tip_excitation_pulse_period_s", 0.5, "mean interval of the tip exciter's pulses, s (each drawn "
+              "from 0.75-1.25 x; at least 4 widths)", positive),
+    ParamSpec("tip_excitation_seed", 5, "seed of the tip exciter (numpy default_rng)"),
     ParamSpec("divergence_limit_m", 1.0, "tip displacement treated as divergence (state frozen, "
               "rig trips)", positive),
     ParamSpec("diagnostics_period_s", 0.2, "wall time between /diagnostics messages", positive),

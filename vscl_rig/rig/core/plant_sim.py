@@ -25,6 +25,7 @@ import numpy as np
 from vscl_rig.errors import ModelError
 from vscl_rig.model.aeroelastic.plant import AeroelasticPlant
 from vscl_rig.model.control.observer import quantise
+from vscl_rig.rig.core.excitation import Excitation
 
 
 @dataclass
@@ -77,6 +78,9 @@ class PlantSimulator:
         self.actuator_v = np.zeros(model.n_actuators)
         self.tip_force_n = 0.0
         self._pending_impulse_n_s = 0.0
+        #: the rig's own tip exciter (a shaker or "bonker" at the tip mid-point, for plates without an
+        #: actuator to excite them with): an Excitation of one force signal, N, added to the tip force
+        self.tip_excitation: Excitation | None = None
         lo, hi = model.airspeed_range_m_s
         self.airspeed_m_s = float(lo)
         self.diverged = False
@@ -164,6 +168,7 @@ class PlantSimulator:
     def step(self) -> None:
         """Advance one step with the held inputs (a diverged plant only advances time)."""
         z = self._rng.standard_normal()  # drawn every step: the sequence does not depend on rms
+        start_ns = self.time_ns
         self.step_index += 1
         if self.diverged:
             return
@@ -173,6 +178,8 @@ class PlantSimulator:
             x = x + self._B[:, -1] * self._pending_impulse_n_s
             self._pending_impulse_n_s = 0.0
         force_n = self.tip_force_n + self.tip_force_noise_rms_n * z
+        if self.tip_excitation is not None and self.tip_excitation.active:
+            force_n += float(self.tip_excitation.command(start_ns, math.inf)[0])
         u = np.concatenate([self.actuator_v, [force_n]])
         x_new = Ad @ x + Bd @ u
         tip = float(self._C[0] @ x_new)
