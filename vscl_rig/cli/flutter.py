@@ -177,8 +177,7 @@ def run(args: argparse.Namespace) -> int:
              f"{' (cache)' if analysis.gaf.from_cache else ''}, p-k {t['pk_s']:.2f} s", quiet)
     extra: dict[str, object] = {}
     if given is not None:
-        extra["modal_data"] = {"file": str(args.modal_data), "source": given.source, "modes": given.n_modes,
-                               "points": int(given.nodes_xy.shape[0]), "spline": "ips"}
+        extra["modal_data"] = {"file": str(args.modal_data), **given.provenance(), "spline": "ips"}
     if convergence is not None:
         extra["mesh_convergence"] = convergence.as_dict()
     if args.plot:
