@@ -189,6 +189,7 @@ def test_model_summary_of_a_model_file_has_pk_curves(tmp_path):
     model = build_synthetic_model()
     info = live.model_summary(model)
     assert info["pk_curves"] == [] and info["flutter_speed_m_s"] == pytest.approx(model.flutter_speed_m_s)
+    assert info["n_actuators"] == model.n_actuators and info["open_loop_only"] == model.open_loop_only
     json.dumps(info, allow_nan=False)
 
 

@@ -176,6 +176,11 @@
     $("plate").textContent = m.plate ? "(" + m.plate + ")" : "";
     $("pk-flutter").textContent = fmt(m.flutter_speed_m_s, 1);
     $("verified-max").textContent = fmt(m.closed_loop_verified_max_m_s, 0);
+    if (m.n_actuators === 0) {  // nothing to draw: say why instead of an empty chart
+      $("chart-voltage").textContent = "actuator voltage: none (" + (m.open_loop_only || "no actuator") +
+        "; an open-loop model)";
+      $("chart-voltage").className = "strip none";
+    }
     for (const b of document.querySelectorAll("#controls button, #controls input")) b.disabled = !msg.controls;
     if (!msg.controls) ack(msg.control_reason || "read-only", true);
     vg.update(); vf.update();

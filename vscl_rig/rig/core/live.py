@@ -566,9 +566,12 @@ class ConsoleState:
 
 def model_summary(model) -> dict[str, Any]:
     """The console's model information of a :class:`~vscl_rig.model.aeroelastic.plant.PlantModel`:
-    p-k curves per mode (V, g, f), flutter and divergence speeds, the verified closed-loop range."""
+    p-k curves per mode (V, g, f), flutter and divergence speeds, the verified closed-loop range, the
+    number of actuators and why the model is open loop only (None when it has a controller)."""
     info: dict[str, Any] = {
         "plate": getattr(model, "plate_name", ""),
+        "n_actuators": int(getattr(model, "n_actuators", 0)),
+        "open_loop_only": getattr(model, "open_loop_only", None),
         "flutter_speed_m_s": model.flutter_speed_m_s,
         "flutter_frequency_hz": model.flutter_frequency_hz,
         "divergence_speed_m_s": getattr(model, "divergence_speed_m_s", None),
