@@ -18,8 +18,9 @@ import time
 
 from websockets.asyncio.client import connect as ws_connect
 from websockets.exceptions import ConnectionClosed, InvalidHandshake
+from websockets.typing import Subprotocol
 
-SUBPROTOCOLS = ["foxglove.sdk.v1", "foxglove.websocket.v1"]
+SUBPROTOCOLS = [Subprotocol("foxglove.sdk.v1"), Subprotocol("foxglove.websocket.v1")]
 
 
 class FoxgloveClient:
@@ -112,6 +113,7 @@ class FoxgloveClient:
 
     def decoded(self, topic: str) -> list:
         ch = self.channel_by_topic(topic)
+        assert ch is not None, f"{topic} not advertised: {[c['topic'] for c in self.channels.values()]}"
         dec = self.decoder(ch["id"])
         return [dec(payload) for _, payload in self.messages.get(topic, [])]
 

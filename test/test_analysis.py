@@ -38,6 +38,7 @@ def test_synthetic_ramp_onset_frequency_and_trip(ramp):
     data, bag = ramp
     analysis = analyze_ramp(extract_signals(bag))
     at = analysis.estimate_at(0.9 * ONSET_M_S)
+    assert at is not None, "no estimate of the critical mode"
     f_true = data["frequency_hz"](at.airspeed_m_s)[1]
     print(f"onset {analysis.flutter_onset_m_s:.2f} +/- {analysis.flutter_onset_std_m_s} m/s (true {ONSET_M_S}); "
           f"f at {at.airspeed_m_s:.1f} m/s: {at.frequency_hz:.2f} Hz (true {f_true:.2f}); "
@@ -109,14 +110,21 @@ def test_loop_state_and_critical_mode_explained(ramp):
 def test_vg_axis_keeps_the_crossing_readable():
     """A mode running to g = -20 gets the main axis limited around zero (a second panel has the full range)."""
     from types import SimpleNamespace
+    from typing import cast
 
+    from vscl_rig.model.aeroelastic.flutter import PkResult
     from vscl_rig.model.plots.flutter import readable_g_range
+
+    def damping_only(g: np.ndarray) -> PkResult:  # a stand-in p-k result: readable_g_range reads only .g
+        return cast(PkResult, SimpleNamespace(g=g))
 
     v = np.linspace(50.0, 300.0, 51)
     g = np.vstack([-0.05 + 0 * v, (v - 200.0) / 500.0, -0.03 + 0 * v])
-    assert readable_g_range(SimpleNamespace(g=g)) is None  # every curve fits: the full range is used
+    assert readable_g_range(damping_only(g)) is None  # every curve fits: the full range is used
     g[0] = np.where(v > 250.0, -20.0 * (v - 250.0) / 50.0, -0.05)
-    lo, hi = readable_g_range(SimpleNamespace(g=g))
+    limits = readable_g_range(damping_only(g))
+    assert limits is not None, "a mode at g = -20 left the full range"
+    lo, hi = limits
     assert -1.0 <= lo < -0.05 and hi >= g[1].max()  # the crossing mode's whole curve is inside
 
 

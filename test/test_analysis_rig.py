@@ -45,6 +45,7 @@ def test_rig_open_loop_ramp_flutter_onset(ros_env, tmp_path):
 
     model = load_plant_model(model_file)
     v_f = model.flutter_speed_m_s
+    assert v_f is not None and model.pk_table is not None, "the model file has no p-k flutter speed or table"
     crit = out["critical_mode"]
     rows = [e for e in out["estimates"] if e["mode"] == crit]
     at = min(rows, key=lambda e: abs(e["V_m_s"] - 0.9 * v_f))

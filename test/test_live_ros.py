@@ -19,6 +19,7 @@ from foxglove_client import FoxgloveClient, cdr_float64
 from rig_fixtures import REPO, Probe, stop_process, write_profile
 from websockets.asyncio.client import connect as ws_connect
 from websockets.exceptions import ConnectionClosed, InvalidStatus
+from websockets.typing import Origin
 
 pytestmark = pytest.mark.ros
 VSCL_RIG = [sys.executable, "-m", "vscl_rig.cli"]
@@ -79,7 +80,9 @@ def test_foxglove_client_gets_what_the_bag_records_lockstep(rig_model, domain, t
 
     recorded = read_bag(bag)
     with open(next(bag.glob("*.mcap")), "rb") as f:
-        bag_schemas = {s.name: s.data.decode() for s in make_reader(f).get_summary().schemas.values()}
+        summary = make_reader(f).get_summary()
+        assert summary is not None, "the bag's MCAP file has no summary section"
+        bag_schemas = {s.name: s.data.decode() for s in summary.schemas.values()}
     rows = []
     for topic in wanted:
         channel = client.channel_by_topic(topic)
@@ -226,7 +229,7 @@ def test_console_server_files_origin_validation_and_token(rig_model, domain, tmp
 
         async def session():
             with pytest.raises(InvalidStatus):  # another site's page
-                await ws_connect(f"ws://127.0.0.1:{port}/ws", origin="http://evil.example")
+                await ws_connect(f"ws://127.0.0.1:{port}/ws", origin=Origin("http://evil.example"))
             async with ws_connect(f"ws://127.0.0.1:{port}/ws") as ws:  # no token: read-only
                 hello = json.loads(await ws.recv())
                 assert hello["type"] == "hello" and hello["controls"] is False
@@ -254,6 +257,7 @@ def test_console_server_files_origin_validation_and_token(rig_model, domain, tmp
                 with pytest.raises(ConnectionClosed) as info:
                     for _ in range(100):
                         await ws.recv()
+                assert info.value.rcvd is not None, "closed without a close frame"
                 assert info.value.rcvd.code == 1009
             # a page that never reads: the server drops its oldest updates, others still get theirs
             slow = await ws_connect(f"ws://127.0.0.1:{port}/ws", max_queue=1)

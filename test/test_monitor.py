@@ -170,7 +170,7 @@ def test_monitor_identifies_known_modes_on_a_fixed_grid():
     monitor, updates = replay(t, y, airspeed_t, 150 + 2 * airspeed_t, MonitorSettings())
     assert len(updates) == 21  # windows of 2 s ending every 0.5 s: t_end = 1.999, 2.499, ... 11.999
     np.testing.assert_allclose([u.time_s for u in updates], 1.0 + 0.5 * np.arange(21) - 0.0005, atol=1e-9)
-    found = {20.0: [], 55.0: []}
+    found: dict[float, list[tuple[float, float]]] = {20.0: [], 55.0: []}  # (frequency, damping) per window
     for u in updates:
         assert u.airspeed_m_s == pytest.approx(150 + 2 * (u.time_s - 0.01), abs=0.02)
         f = np.array([e.frequency_hz for e in u.estimates])
@@ -368,6 +368,7 @@ def test_monitor_pairs_the_converging_modes_not_the_nearest_in_frequency(monkeyp
     margin = next(p for p in update.predictions if p.method == "flutter_margin")
     by_track = {e.track: e for e in update.estimates}
     lower_hz = min(e.frequency_hz for e in update.estimates)
+    assert monitor.critical_track is not None and monitor.partner_track is not None, "no critical pair chosen"
     assert {by_track[monitor.critical_track].frequency_hz, by_track[monitor.partner_track].frequency_hz} \
         == {lower_hz, sorted(e.frequency_hz for e in update.estimates)[1]}
     assert by_track[monitor.critical_track].damping_g == max(e.damping_g for e in update.estimates

@@ -49,7 +49,8 @@ def _run(seed: int, n: int = 3000, lag_s: float = 0.05):
     barrier = MonitorBarrier(step_s, rate, lag_s=lag_s, timeout_s=1e9)
     progress = MonitorProgress(step_s, rate)
     n_step = steps_per_update(step_s, rate)
-    in_flight: list[tuple[float, str, object]] = []  # (arrival time, kind, payload)
+    # (arrival time, kind, payload): a window's last sample, or progress's (done through, updates)
+    in_flight: list[tuple[float, str, int | tuple[int, int]]] = []
     clock = 0.0
     applied, updates, k, ahead = {}, 0, 0, 0
     monitor_busy_until = 0.0
@@ -62,8 +63,8 @@ def _run(seed: int, n: int = 3000, lag_s: float = 0.05):
             if is_boundary(fed, n_step) and fed >= 2 * n_step - 1:  # a full window: an update
                 monitor_busy_until = clock + rng.exponential(150.0)
                 updates += 1
-                for kind, payload in (("estimates", fed), ("predictions", fed)):
-                    in_flight.append((monitor_busy_until + rng.uniform(0, 30), kind, payload))
+                for kind in ("estimates", "predictions"):
+                    in_flight.append((monitor_busy_until + rng.uniform(0, 30), kind, fed))
             if done is not None:
                 in_flight.append((monitor_busy_until + rng.uniform(0, 30), "progress", (done, updates)))
             fed += 1
@@ -73,8 +74,10 @@ def _run(seed: int, n: int = 3000, lag_s: float = 0.05):
             if kind == "estimates":
                 barrier.on_estimates(payload)
             elif kind == "predictions":
+                assert isinstance(payload, int)
                 barrier.on_predictions(payload, payload)
             else:
+                assert isinstance(payload, tuple)
                 barrier.on_progress(*payload)
         # the tunnel: the next sample if the barrier lets it through
         if barrier.check(k, 0.0).ready:

@@ -34,7 +34,9 @@ def _requirement_names(lines: list[str]) -> dict[str, str]:
     for line in lines:
         line = line.split("#", 1)[0].split(";", 1)[0].strip()
         if line:
-            name = re.match(r"[A-Za-z0-9_.\-]+", line).group(0).lower()
+            match = re.match(r"[A-Za-z0-9_.\-]+", line)
+            assert match is not None, f"no requirement name at the start of {line!r}"
+            name = match.group(0).lower()
             out[name] = line
     return out
 
@@ -43,7 +45,9 @@ def test_requirements_file_repeats_every_runtime_requirement_with_its_bounds():
     node = _setup_literal("INSTALL_REQUIRES")
     runtime = []
     for elt in node.elts:  # plain strings or f-strings with the ROS-wheel marker
-        runtime.append(elt.value if isinstance(elt, ast.Constant) else elt.values[0].value)
+        requirement = elt.value if isinstance(elt, ast.Constant) else elt.values[0].value
+        assert isinstance(requirement, str), f"setup.py INSTALL_REQUIRES holds {requirement!r}, not a string"
+        runtime.append(requirement)
     declared = _requirement_names(runtime)
     listed = _requirement_names((REPO / "requirements.txt").read_text().splitlines())
     missing = sorted(set(declared) - set(listed))

@@ -34,7 +34,8 @@ TYPES = {"/plant/state": "sensor_msgs/msg/JointState",
 class Proc:
     """A child process whose stdout lines are collected (for READY/DONE handshakes)."""
 
-    def __init__(self, args, env, log: Path):
+    def __init__(self, args: list[str], env, log: Path):
+        self.args = args
         self.log = log
         self.file = open(log, "w")
         self.popen = subprocess.Popen(args, env=env, stdout=self.file, stderr=subprocess.STDOUT, text=True)
@@ -52,7 +53,7 @@ class Proc:
             if self.popen.poll() is not None:
                 break
             time.sleep(0.05)
-        raise AssertionError(f"{self.popen.args[:2]} never printed {word!r}; output:\n{self.text()}")
+        raise AssertionError(f"{self.args[:2]} never printed {word!r}; output:\n{self.text()}")
 
     def stop(self, sig=signal.SIGINT, timeout_s: float = 15.0) -> int:
         if self.popen.poll() is None:
@@ -121,6 +122,7 @@ def decode_with_mcap(path: Path, truncated: bool = False) -> dict[str, list]:
                 elif isinstance(record, Message):
                     channel = channels[record.channel_id]
                     decoder = factory.decoder_for("cdr", schemas[channel.schema_id])
+                    assert decoder is not None, f"{channel.topic}: no CDR decoder for its schema"
                     decoded.setdefault(channel.topic, []).append(decoder(record.data))
         except EndOfFile:
             pass

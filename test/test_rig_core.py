@@ -315,7 +315,7 @@ def test_command_after_resets_after_a_gap_and_rejects_bad_input(model):
 
 def test_stamped_inputs_apply_the_newest_at_or_before():
     """The plant's input contract: over [t_k, t_k+1) the newest input stamped <= t_(k-1)."""
-    buf = StampedInputs()
+    buf: StampedInputs[str] = StampedInputs()
     assert buf.at(0) is None and buf.newest_stamp_ns is None
     buf.add(0, "a")
     buf.add(2, "c")
@@ -408,6 +408,8 @@ def test_frozen_k_plant_reproduces_pk_eigenvalue(tmp_path):
     _, model = build_rig_model(tmp_path)
     fk = FrozenKPlant(model)
     assert isinstance(fk, AeroelasticPlant) and isinstance(model, AeroelasticPlant)
+    assert model.pk_speeds_m_s is not None and model.pk_table is not None, "the rig model has no p-k table"
+    assert model.flutter_speed_m_s is not None, "the rig model has no flutter speed"
     lo, hi = model.airspeed_range_m_s
     for v in model.pk_speeds_m_s[(model.pk_speeds_m_s > lo) & (model.pk_speeds_m_s < hi)][::10]:
         i = int(np.argmin(np.abs(model.pk_speeds_m_s - v)))

@@ -121,10 +121,14 @@ def test_backlog_lockstep_waits_for_the_airspeed_and_answers_every_sample():
     b.push(1, np.zeros(1))
     b.push(2, np.zeros(1))
     assert b.pop_ready(None) is None and b.pop_ready(0) is None  # no airspeed stamped >= 1 yet
-    t, _, publish = b.pop_ready(1)
+    ready = b.pop_ready(1)
+    assert ready is not None, "the sample stamped 1 is not ready at airspeed stamp 1"
+    t, _, publish = ready
     assert t == 1 and publish
     assert b.pop_ready(1) is None
-    t, _, publish = b.pop_ready(5)
+    ready = b.pop_ready(5)
+    assert ready is not None, "the sample stamped 2 is not ready at airspeed stamp 5"
+    t, _, publish = ready
     assert t == 2 and publish and b.skipped_commands == 0
 
 

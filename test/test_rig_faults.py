@@ -268,7 +268,7 @@ def test_real_time_under_load_records_everything_and_refuses_malformed_commands(
     print("recorder:", {k: stored.get(k) for k in ("middleware_lost", "queue_overflow", "queue_high_water")})
     _check_counts(result, bag, foreign={topics.ACTUATOR_VOLTAGE: sent[topics.ACTUATOR_VOLTAGE]})
     assert result["lost_messages"] <= 4  # at most the final statuses (see _check_counts); data: none
-    refused = {}
+    refused: dict[str, int] = {}  # topic -> refused messages
     for e in _events(bag):
         if e["event"] == "refused":
             refused[e["topic"]] = refused.get(e["topic"], 0) + 1

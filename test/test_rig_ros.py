@@ -419,6 +419,10 @@ def test_topic_table_and_parameters_are_documented():
 def test_up_records_a_bag_with_every_lockstep_step(rig_model, domain, tmp_path):
     """``vscl-rig up --record``: the recorder starts first, the plant waits for it, nothing is lost."""
     from rosbags.highlevel import AnyReader
+    from rosbags.typesys.stores.ros2_jazzy import geometry_msgs__msg__PointStamped as PointStamped
+    from rosbags.typesys.stores.ros2_jazzy import geometry_msgs__msg__Vector3Stamped as Vector3Stamped
+    from rosbags.typesys.stores.ros2_jazzy import rosgraph_msgs__msg__Clock as Clock
+    from rosbags.typesys.stores.ros2_jazzy import sensor_msgs__msg__JointState as JointState
 
     from vscl_rig.rig.launcher import recorder_command
 
@@ -435,11 +439,12 @@ def test_up_records_a_bag_with_every_lockstep_step(rig_model, domain, tmp_path):
     assert result["bag"] == str(bag.resolve())
     data_topics = ["/plant/state", "/plant/tip_displacement", "/sensor/voltage", "/controller/actuator_voltage",
                    "/tunnel/airspeed"]
-    stamps = {}
+    stamps: dict[str, set[int]] = {}
     with AnyReader([bag]) as reader:
         counts = {c.topic: c.msgcount for c in reader.connections}
         for c, _, raw in reader.messages([c for c in reader.connections if c.topic in data_topics]):
             msg = reader.deserialize(raw, c.msgtype)
+            assert isinstance(msg, (JointState, PointStamped, Vector3Stamped)), (c.topic, type(msg))
             stamps.setdefault(c.topic, set()).add(msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec)
     print(counts)
     dt_ns = int(round(1e9 / 1000.0))
@@ -450,8 +455,8 @@ def test_up_records_a_bag_with_every_lockstep_step(rig_model, domain, tmp_path):
         # contiguous from step 0; at the end, the answers to the last two states may still be in flight
         # when the graph stops (lockstep overlaps two steps: the plant needs the answer to t_(k-1) only)
         assert got == list(range(0, n_steps * dt_ns + 1, dt_ns))[: len(got)] and len(got) >= n_steps - 1, topic
-    stamps = sorted(stamps["/plant/state"])
-    assert stamps[-1] // dt_ns >= result["steps"] - 1
+    state_stamps = sorted(stamps["/plant/state"])
+    assert state_stamps[-1] // dt_ns >= result["steps"] - 1
     assert counts.get("/rig/config") == 1
     # /clock: the plant's start gate waits for the recorder there too (clock_min_subscribers), so the
     # bag has every /clock message from the first one (stamp 0)
@@ -459,6 +464,7 @@ def test_up_records_a_bag_with_every_lockstep_step(rig_model, domain, tmp_path):
     with AnyReader([bag]) as reader:
         first_clock = next(reader.deserialize(raw, c.msgtype) for c, _, raw in
                            reader.messages([c for c in reader.connections if c.topic == "/clock"]))
+    assert isinstance(first_clock, Clock), type(first_clock)
     assert (first_clock.clock.sec, first_clock.clock.nanosec) == (0, 0)
 
 

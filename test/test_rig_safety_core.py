@@ -18,6 +18,7 @@ from vscl_rig.rig.core.faults import (
     FaultJudge,
     SensorFaults,
     TunnelFaults,
+    fault_outcomes,
     load_scenario,
     parse_fault,
     parse_fault_message,
@@ -233,13 +234,13 @@ def test_sensor_faults_on_simulation_time():
               parse_fault({"kind": "sensor_stuck", "at_s": 0.020, "duration_s": 0.005, "sensor": 1, "id": "s"}),
               parse_fault({"kind": "sensor_dropout", "at_s": 0.030, "duration_s": 0.002, "id": "d"})]
     sf = SensorFaults(faults, n_sensors=2)
-    out, events = [], []
+    rows, events = [], []
     for k in range(40):
         t = k * 1e-3
         events += sf.advance(t)
         y = np.array([float(k), -float(k)])
-        out.append(sf.apply(y, noise_v=np.array([0.01, 0.02])))
-    out = np.array(out)
+        rows.append(sf.apply(y, noise_v=np.array([0.01, 0.02])))
+    out = np.array(rows)
     np.testing.assert_allclose(out[10:15], np.array([[k + 2.0, -k + 2.0] for k in range(10, 15)]))
     np.testing.assert_allclose(out[15], [15.0, -15.0])  # the bias has ended
     np.testing.assert_allclose(out[20:25, 0], 19.0)  # stuck at the value when it started (sensor 1 only)
@@ -311,6 +312,7 @@ def test_observer_authority_scales_the_command_and_the_observer_uses_it():
     from vscl_rig.model.control.observer import ObserverController
 
     model = build_synthetic_model()
+    assert model.schedule is not None, "the synthetic model has no controller schedule"
     full = ObserverController(model.schedule)
     half = ObserverController(model.schedule)
     y = np.full(model.n_sensors, 0.5)
@@ -323,14 +325,20 @@ def test_observer_authority_scales_the_command_and_the_observer_uses_it():
 
 
 # ---------------------------------------------------------------------------------------- safety
+def _refusal(reason: str | None) -> str:
+    """The reason a check gave for refusing (a check that accepted gives None: the test fails here)."""
+    assert reason is not None, "accepted where a refusal was expected"
+    return reason
+
+
 def test_envelope_refuses_beyond_verified_and_open_loop_above_flutter():
     env = AirspeedEnvelope(400.0, verified_max_m_s=240.0, flutter_speed_m_s=198.5)
     assert env.check(230.0, controller_enabled=True) is None
-    assert "verified closed-loop range" in env.check(250.0, True)
-    assert "open-loop flutter speed" in env.check(210.0, False)
+    assert "verified closed-loop range" in _refusal(env.check(250.0, True))
+    assert "open-loop flutter speed" in _refusal(env.check(210.0, False))
     assert env.check(190.0, False) is None
-    assert "negative" in env.check(-1.0, True) and "finite" in env.check(math.nan, True)
-    assert "max_airspeed_m_s" in env.check(500.0, True)
+    assert "negative" in _refusal(env.check(-1.0, True)) and "finite" in _refusal(env.check(math.nan, True))
+    assert "max_airspeed_m_s" in _refusal(env.check(500.0, True))
     assert env.limit_m_s(True) == 240.0 and env.limit_m_s(False) == 198.5
     beyond = AirspeedEnvelope(400.0, 240.0, 198.5, allow_beyond_verified=True)
     assert beyond.check(300.0, True) is None and beyond.check(300.0, False) is not None
@@ -355,16 +363,16 @@ def test_tunnel_holds_a_profile_at_the_envelope_limit():
 def test_command_checks():
     assert check_setpoint(math.inf) and check_setpoint(-3.0) and check_setpoint(100.0) is None
     assert check_tip_force((0, 0, 5.0), (0, 0, 0), "", 1000.0) is None
-    assert "frame_id" in check_tip_force((0, 0, 5.0), (0, 0, 0), "map", 1000.0)
-    assert "max_tip_force_n" in check_tip_force((0, 0, 1e6), (0, 0, 0), "tip", 1000.0)
-    assert "not finite" in check_tip_force((0, 0, math.nan), (0, 0, 0), "", 1000.0)
-    assert "force.z" in check_tip_force((3.0, 0, 0), (0, 0, 0), "", 1000.0)
-    assert "not finite" in check_tip_impulse((0, 0, math.inf), "", 10.0)
+    assert "frame_id" in _refusal(check_tip_force((0, 0, 5.0), (0, 0, 0), "map", 1000.0))
+    assert "max_tip_force_n" in _refusal(check_tip_force((0, 0, 1e6), (0, 0, 0), "tip", 1000.0))
+    assert "not finite" in _refusal(check_tip_force((0, 0, math.nan), (0, 0, 0), "", 1000.0))
+    assert "force.z" in _refusal(check_tip_force((3.0, 0, 0), (0, 0, 0), "", 1000.0))
+    assert "not finite" in _refusal(check_tip_impulse((0, 0, math.inf), "", 10.0))
     assert check_tip_impulse((0, 0, 0.1), "", 10.0) is None and check_tip_impulse((0, 0, 11), "", 10.0)
     assert check_actuator_command(np.array([10.0, -20.0]), 2, 1000.0) is None
-    assert "actuators" in check_actuator_command(np.array([1.0]), 2, 1000.0)
-    assert "amplifier limit" in check_actuator_command(np.array([1e5, 0.0]), 2, 1000.0)
-    assert "not finite" in check_actuator_command(np.array([math.nan, 0.0]), 2, 1000.0)
+    assert "actuators" in _refusal(check_actuator_command(np.array([1.0]), 2, 1000.0))
+    assert "amplifier limit" in _refusal(check_actuator_command(np.array([1e5, 0.0]), 2, 1000.0))
+    assert "not finite" in _refusal(check_actuator_command(np.array([math.nan, 0.0]), 2, 1000.0))
     log = RefusalLog(events_per_s=2.0)
     reports = [log.refuse("/t", "bad", now_s=0.0) for _ in range(5)]
     assert reports == [True, True, False, False, False] and log.total == 5
@@ -418,10 +426,6 @@ def test_restart_supervisor_starts_a_controller_again_that_never_engaged():
 def test_the_run_summary_takes_a_fault_end_it_missed_from_the_outcome_event():
     """A restarted controller killed again within a second: the launcher's monitor may never match it
     and miss its fault_end, while the tunnel (which judged the fault) had it."""
-    from types import SimpleNamespace
-
-    from vscl_rig.rig.launcher import RigLauncher
-
     events = [{"event": "fault_start", "id": "r1", "kind": "controller_restart", "t_s": 5.469},
               {"event": "outcome", "id": "r1", "kind": "controller_restart", "outcome": "recovered",
                "t_s": 13.687, "start_s": 5.469, "end_s": 12.579},
@@ -429,7 +433,6 @@ def test_the_run_summary_takes_a_fault_end_it_missed_from_the_outcome_event():
               {"event": "fault_end", "id": "r2", "kind": "controller_restart", "t_s": 20.1},
               {"event": "outcome", "id": "r2", "kind": "controller_restart", "outcome": "recovered",
                "t_s": 20.4, "start_s": 13.662, "end_s": 20.1}]
-    fake = SimpleNamespace(recorder_killed=False)
-    faults = RigLauncher._fault_result(fake, SimpleNamespace(events=events))["faults"]
+    faults = fault_outcomes(events)  # what RigLauncher's run summary reports as "faults"
     assert faults["r1"] == {"kind": "controller_restart", "outcome": "recovered", "start_s": 5.469, "end_s": 12.579}
     assert faults["r2"]["end_s"] == 20.1

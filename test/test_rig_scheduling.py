@@ -37,9 +37,10 @@ def test_thread_levels_put_the_loop_above_the_middleware_and_never_below_one():
 
 def test_startup_watch_waits_until_the_bound_then_says_what_the_nodes_waited_for():
     watch = StartupWatch(("plant", "sensor", "controller", "tunnel"), timeout_s=60.0, start_s=100.0)
-    waiting = {"plant": {"steps": 0, "waiting_for": "airspeed"}, "tunnel": {"samples": 0}}
+    waiting: dict[str, dict] = {"plant": {"steps": 0, "waiting_for": "airspeed"}, "tunnel": {"samples": 0}}
     assert watch.failure(159.9, waiting) is None  # inside the bound
     message = watch.failure(160.5, waiting)
+    assert message is not None, "no failure past the bound"
     print("\n" + message)
     assert message.startswith("the rig did not start within 60 s")
     assert "plant: waiting for airspeed" in message
@@ -58,7 +59,8 @@ def test_startup_watch_is_done_at_the_first_step():
 
 def test_startup_watch_without_any_status_names_the_plant():
     watch = StartupWatch((), timeout_s=1.0, start_s=0.0)
-    assert watch.failure(2.0, {"plant": {"steps": 0}}).endswith("plant: no step yet")
+    message = watch.failure(2.0, {"plant": {"steps": 0}})
+    assert message is not None and message.endswith("plant: no step yet")
 
 
 def test_exit_alarm_ends_a_process_whose_interpreter_is_stuck():
@@ -97,6 +99,7 @@ def test_demote_process_takes_every_thread_of_another_process_off_real_time():
     """)
     proc = subprocess.Popen([sys.executable, "-c", code], stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
     try:
+        assert proc.stdout is not None  # stdout=PIPE
         n_threads = int(proc.stdout.readline())
         rt = scheduling.real_time_threads(proc.pid)
         assert len(rt) == n_threads >= 2

@@ -15,6 +15,7 @@ from conftest import held_ros_domain
 from geometry_msgs.msg import PointStamped, Vector3Stamped
 from rclpy.serialization import deserialize_message, serialize_message
 from rosbags.typesys import Stores, get_typestore
+from rosbags.typesys.stores.ros2_jazzy import sensor_msgs__msg__JointState as RosbagsJointState
 from sensor_msgs.msg import JointState
 
 from vscl_rig.rig.wire import (
@@ -42,6 +43,7 @@ def test_joint_state_encoder_is_read_back_by_rclpy_and_rosbags(names, n_velocity
     np.testing.assert_array_equal(msg.position, position)  # bit-exact: the doubles are copied
     np.testing.assert_array_equal(msg.velocity, velocity)
     other = TYPESTORE.deserialize_cdr(data, "sensor_msgs/msg/JointState")  # refuses extra bytes
+    assert isinstance(other, RosbagsJointState), type(other)
     np.testing.assert_array_equal(other.position, position)
     t, p, v = decode_joint_state(data)
     assert t == stamp_ns
@@ -96,7 +98,7 @@ def test_encoder_bytes_equal_what_fast_dds_writes(monkeypatch):
         rclpy.init(context=context, domain_id=domain_id)
         try:
             node = rclpy.create_node("wire_capture", context=context)
-            got = []
+            got: list[bytes] = []  # raw=True: the serialized messages
             node.create_subscription(JointState, "wire", got.append, 10, raw=True)
             pub = node.create_publisher(JointState, "wire", 10)
             from rclpy.executors import SingleThreadedExecutor

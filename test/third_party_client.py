@@ -13,6 +13,7 @@ import json
 import math
 import sys
 import time
+from typing import Any
 
 import rclpy
 from geometry_msgs.msg import Vector3Stamped
@@ -29,7 +30,7 @@ def main() -> int:
 
     rclpy.init()
     node = rclpy.create_node("third_party_client")
-    state = {"airspeed_m_s": None, "states_received": 0, "joint_names": None, "finite": True}
+    state: dict[str, Any] = {"airspeed_m_s": None, "states_received": 0, "joint_names": None, "finite": True}
 
     def on_state(msg):
         state["states_received"] += 1

@@ -10,11 +10,14 @@ imported, or in a child started with the environment it returns. This module imp
 from __future__ import annotations
 
 from collections.abc import MutableMapping
+from typing import TypeVar
 
 BLAS_THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
 
+_Env = TypeVar("_Env", bound=MutableMapping[str, str])  # the environment's own mapping type
 
-def limit_blas_threads(env: MutableMapping[str, str], force: bool = False) -> MutableMapping[str, str]:
+
+def limit_blas_threads(env: _Env, force: bool = False) -> _Env:
     """One BLAS/OpenMP thread in ``env`` (this process's ``os.environ`` or a child's environment).
 
     Parameters
@@ -24,7 +27,7 @@ def limit_blas_threads(env: MutableMapping[str, str], force: bool = False) -> Mu
 
     Returns
     -------
-    ``env``
+    ``env`` itself, of the type it was given (a ``dict`` stays a ``dict``)
     """
     for var in BLAS_THREAD_VARIABLES:
         if force:

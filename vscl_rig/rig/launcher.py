@@ -47,7 +47,14 @@ from vscl_rig.rig import limit_blas_threads, topics
 from vscl_rig.rig.core import scheduling
 from vscl_rig.rig.core.diagnostics import decode_values, finite_or_none, node_of
 from vscl_rig.rig.core.excitation import Excitation
-from vscl_rig.rig.core.faults import Fault, RestartSupervisor, event, load_scenario, parse_fault_message
+from vscl_rig.rig.core.faults import (
+    Fault,
+    RestartSupervisor,
+    event,
+    fault_outcomes,
+    load_scenario,
+    parse_fault_message,
+)
 from vscl_rig.rig.core.launch_checks import check_overrides, check_record_path
 from vscl_rig.rig.core.middleware import check_user_profiles, use_rig_profiles
 from vscl_rig.rig.core.params import NODE_PARAMS, validate_params
@@ -1084,24 +1091,8 @@ class RigLauncher:
 
     def _fault_result(self, monitor: _Monitor) -> dict:
         """The faults of the run and their outcomes (from /rig/events)."""
-        faults: dict[str, dict] = {}
-        for ev in monitor.events:
-            fid = ev.get("id")
-            if not fid:
-                continue
-            entry = faults.setdefault(fid, {"kind": ev.get("kind"), "outcome": None})
-            if ev.get("event") == "fault_start":
-                entry["start_s"] = ev.get("t_s")
-            elif ev.get("event") == "fault_end":
-                entry["end_s"] = ev.get("t_s")
-            elif ev.get("event") == "outcome":
-                entry["outcome"] = ev.get("outcome")
-                for key in ("start_s", "end_s"):  # the tunnel's view, for events this monitor missed
-                    if ev.get(key) is not None:
-                        entry.setdefault(key, ev[key])
-            elif ev.get("event") == "refused":
-                entry["refused"] = ev.get("reason")
-        return {"faults": faults, "events_count": len(monitor.events), "recorder_killed": self.recorder_killed}
+        return {"faults": fault_outcomes(monitor.events), "events_count": len(monitor.events),
+                "recorder_killed": self.recorder_killed}
 
     def _message_counts(self, monitor: _Monitor) -> dict:
         """``topics`` {name: {published, recorded}} and ``lost_messages`` (with --record): published

@@ -26,6 +26,7 @@ from __future__ import annotations
 import functools
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from vscl_rig.errors import ModelError
 from vscl_rig.model.aeroelastic.plant import ControllerSchedule, zoh
@@ -144,7 +145,7 @@ class ObserverController:
         """K at the quantised airspeed (cached like the discretisations)."""
         return self._gain_at(self._quantised(airspeed_m_s))
 
-    def update(self, t_ns: int, y_v: np.ndarray, airspeed_m_s: float, enabled: bool = True) -> np.ndarray:
+    def update(self, t_ns: int, y_v: ArrayLike, airspeed_m_s: float, enabled: bool = True) -> np.ndarray:
         """Process the sensor sample at ``t_ns``; return the saturated command (n_act,) in V for the
         interval starting at ``t_ns`` (``airspeed_m_s`` is the airspeed over that interval)."""
         y = self._checked(y_v)
@@ -153,7 +154,7 @@ class ObserverController:
         self._t_prev_ns, self._u_prev, self._y_prev, self._v_prev = t_ns, u, y, airspeed_m_s
         return u
 
-    def command_after(self, t_ns: int, y_v: np.ndarray, airspeed_m_s: float, period_ns: int,
+    def command_after(self, t_ns: int, y_v: ArrayLike, airspeed_m_s: float, period_ns: int,
                       enabled: bool = True, authority: float = 1.0) -> np.ndarray:
         """Process the sample at ``t_ns``; return the command for the next interval.
 
@@ -181,7 +182,7 @@ class ObserverController:
         self._u_next, self._v_next = u, airspeed_m_s
         return u
 
-    def _checked(self, y_v: np.ndarray) -> np.ndarray:
+    def _checked(self, y_v: ArrayLike) -> np.ndarray:
         y = np.asarray(y_v, float).reshape(-1)
         if y.size != self.n_sensors:
             raise ModelError(f"sensor sample has {y.size} voltages, the schedule expects {self.n_sensors}")
@@ -205,7 +206,7 @@ class ZeroCommandLaw:
         """No estimate, nothing to reset."""
         return False
 
-    def command_after(self, t_ns: int, y_v: np.ndarray, airspeed_m_s: float, period_ns: int,
+    def command_after(self, t_ns: int, y_v: ArrayLike, airspeed_m_s: float, period_ns: int,
                       enabled: bool = True, authority: float = 1.0) -> np.ndarray:
         """0 V for the next interval (``enabled`` cannot close a loop without a schedule)."""
         if np.asarray(y_v).size != self.n_sensors:

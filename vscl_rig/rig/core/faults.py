@@ -202,6 +202,30 @@ def event(t_s: float, node: str, name: str, fault: Fault | None = None, **extra)
     return data
 
 
+def fault_outcomes(events: list[dict]) -> dict[str, dict]:
+    """The faults of a run and their outcomes from its ``/rig/events`` records: {fault id: {kind,
+    outcome, start_s, end_s, refused}} (the keys a record gave). An outcome event carries the judge's
+    start and end, which fill in a fault_start or fault_end the listener missed."""
+    faults: dict[str, dict] = {}
+    for ev in events:
+        fid = ev.get("id")
+        if not fid:
+            continue
+        entry = faults.setdefault(fid, {"kind": ev.get("kind"), "outcome": None})
+        if ev.get("event") == "fault_start":
+            entry["start_s"] = ev.get("t_s")
+        elif ev.get("event") == "fault_end":
+            entry["end_s"] = ev.get("t_s")
+        elif ev.get("event") == "outcome":
+            entry["outcome"] = ev.get("outcome")
+            for key in ("start_s", "end_s"):  # the tunnel's view, for events the listener missed
+                if ev.get(key) is not None:
+                    entry.setdefault(key, ev[key])
+        elif ev.get("event") == "refused":
+            entry["refused"] = ev.get("reason")
+    return faults
+
+
 class ActiveFaults:
     """The faults of one node on the node's own simulation time: which are active at ``t_s``.
 

@@ -21,6 +21,7 @@ from dataclasses import dataclass
 from typing import Generic, TypeVar
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from vscl_rig.errors import ModelError
 from vscl_rig.model.aeroelastic.plant import AeroelasticPlant
@@ -123,7 +124,7 @@ class PlantSimulator:
         self.last_airspeed_report = AirspeedReport(requested, applied, clamped)
         return self.last_airspeed_report
 
-    def set_actuator_voltages(self, voltages_v: np.ndarray) -> None:
+    def set_actuator_voltages(self, voltages_v: ArrayLike) -> None:
         v = np.asarray(voltages_v, float).reshape(-1)
         if v.size != self.model.n_actuators:
             raise ModelError(f"actuator command has {v.size} voltages, the model has "
@@ -261,7 +262,7 @@ class HeldCommand:
         self.applied_stamp_ns: int | None = None
         self._was_stale = True
 
-    def update(self, voltages_v: np.ndarray, now_s: float, stamp_ns: int = 0) -> None:
+    def update(self, voltages_v: ArrayLike, now_s: float, stamp_ns: int = 0) -> None:
         self._received_s = now_s
         self._inputs.add(stamp_ns, np.asarray(voltages_v, float).reshape(-1))
 
