@@ -166,7 +166,11 @@ def test_qhh_and_flutter_speed_agree_on_the_source_configuration(swept30_model, 
            for kernel in ("panelaero", "fast")}
     q_fast, q_pa = res["fast"].gaf.qhh, res["panelaero"].gaf.qhh
     err = _rel(q_fast, q_pa)
-    v = {kernel: r.result.first("flutter").speed_m_s for kernel, r in res.items()}
+    v: dict[str, float] = {}  # kernel -> flutter speed
+    for kernel, r in res.items():
+        crossing = r.result.first("flutter")
+        assert crossing is not None, f"{kernel} kernel: no flutter crossing"
+        v[kernel] = crossing.speed_m_s
     print_table("source configuration, both kernels", ["quantity", "panelaero", "fast"],
                 [["flutter speed [m/s]", v["panelaero"], v["fast"]], ["Qhh rel. difference", "", f"{err:.1e}"]])
     # Qhh = Phi^T A Ajj^-1 w: the AICs' round-off times the condition number of Ajj (~1e2)

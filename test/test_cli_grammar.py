@@ -257,9 +257,12 @@ def test_required_subscribers_by_topic():
     assert required_subscribers(entries, "/plant/tip_displacement") == {"recorder", "monitor"}
     assert required_subscribers(entries, "/plant/state") == {"recorder"}
     assert required_subscribers([], "/plant/state") == set()
-    assert START_REQUIRED_SUBSCRIBERS.check("recorder,monitor@/plant/tip_displacement") is None
-    assert "name@/topic" in START_REQUIRED_SUBSCRIBERS.check("monitor@plant")
-    assert START_REQUIRED_SUBSCRIBERS.check("recorder,,monitor") is not None
+    check = START_REQUIRED_SUBSCRIBERS.check
+    assert check is not None, "start_required_subscribers has no check"
+    assert check("recorder,monitor@/plant/tip_displacement") is None
+    problem = check("monitor@plant")
+    assert problem is not None and "name@/topic" in problem
+    assert check("recorder,,monitor") is not None
 
 
 def test_plant_model_structural_damping_enters_the_state_matrix(tmp_path):

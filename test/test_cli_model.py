@@ -87,7 +87,9 @@ def test_flutter_on_given_modes(tmp_path):
     config = load_plate_config(REPO / "config/plates/agard445_weakened.yaml")
     api = flutter_analysis(config, np.arange(100.0, 300.0 + 1e-9, 5.0), mach=0.499, rho=0.42776, boxes=(8, 8),
                            structural_model=load_modal_data(modes, config).truncated(3))
-    assert abs(res["flutter_speed_m_s"] - api.result.lowest_crossing().speed_m_s) < 1e-6
+    crossing = api.result.lowest_crossing()
+    assert crossing is not None, "no crossing from the API"
+    assert abs(res["flutter_speed_m_s"] - crossing.speed_m_s) < 1e-6
     assert sorted(p.name for p in (tmp_path / "plots").iterdir()) == ["vf.png", "vg.png"]
     for extra, message in ((["--spline", "fe"], "--spline fe: given modes have no element shape functions"),
                            (["--modes", "9"], "modes: 9 asked, the modal data have 4")):

@@ -56,7 +56,9 @@ def test_frozen_k_swept30_decays_at_175_and_grows_at_200():
 def test_frozen_k_tapered_plates_just_above_flutter(plate):
     cfg = load_plate_config(PLATES / f"{plate}.yaml")
     fa = flutter_analysis(cfg, SPEEDS)
-    vf = fa.result.first("flutter").speed_m_s
+    flutter = fa.result.first("flutter")
+    assert flutter is not None, f"{plate}: no flutter crossing"
+    vf = flutter.speed_m_s
     V = 1.05 * vf
     _, k = fa.result.critical_mode(V)
     case = frozen_k_case(ModalModel.from_structural(fa.structural_model), fa.gaf.at(k), V, k, 1.225,
@@ -151,6 +153,7 @@ def test_model_file_round_trip_and_corruption(bkwd1_plant, tmp_path):
     back = load_plant_model(path)
     for name in ("modal_stiffness", "actuator_input", "rfa_coeffs", "qhh_table", "pk_table"):
         np.testing.assert_array_equal(getattr(back, name), getattr(plant, name))
+    assert back.schedule is not None, "the model file read back has no controller schedule"
     np.testing.assert_array_equal(back.schedule.K, plant.schedule.K)
     assert back.config_sha256 == plant.config_sha256 and "bkwd1" in back.config_yaml
     assert back.flutter_speed_m_s == plant.flutter_speed_m_s and back.divergence_speed_m_s is None
@@ -207,11 +210,13 @@ def test_model_file_layout_and_an_older_file_loads(bkwd1_plant, tmp_path):
     assert isinstance(old.modal, ModalModel) and old.modal.name == plant.modal.name
     for name in ("modal_stiffness", "actuator_input", "sensor_output", "tip_force_input", "tip_displacement_row"):
         np.testing.assert_array_equal(getattr(old.modal, name), getattr(plant.modal, name))
+    assert old.build is not None, "the older file read back has no build record"
     assert old.build.schedule_checks == tuple(report.schedule_checks)
     assert old.build.boxes == tuple(report.flutter.gaf.boxes)
     assert old.closed_loop_verified_max_m_s == report.closed_loop_verified_max_m_s
     np.testing.assert_array_equal(old.state_matrix(200.0), plant.state_matrix(200.0))
     fk = FrozenKPlant(old)
+    assert old.pk_speeds_m_s is not None and old.pk_table is not None, "the older file has no p-k table"
     v = float(old.pk_speeds_m_s[10])
     assert fk.reduced_frequency(v) == pytest.approx(old.pk_table[np.argmax(old.pk_table[:, 10, 2]), 10, 1])
 

@@ -109,11 +109,14 @@ def test_backward_flutter_crossing_refined_and_grid_independent(bkwd):
     fine = pk_sweep(model.modal_stiffness, gaf, np.arange(50.0, 301.0, 2.0), RHO)
     for other in (coarse, fine):
         c = other.first("flutter")
+        assert c is not None, "no flutter crossing on the other grid"
         assert c.mode == 2
         assert c.speed_m_s == pytest.approx(flutter.speed_m_s, abs=0.05)
         assert c.frequency_hz == pytest.approx(flutter.frequency_hz, abs=0.01)
     # the grid-interpolated estimate of the coarse sweep is worse than the bisection
-    assert abs(coarse.first("flutter").speed_interpolated_m_s - flutter.speed_m_s) > 0.05
+    coarse_flutter = coarse.first("flutter")
+    assert coarse_flutter is not None
+    assert abs(coarse_flutter.speed_interpolated_m_s - flutter.speed_m_s) > 0.05
 
 
 def test_forward_divergence_is_a_real_root_and_matches_static_divergence(frwd):
@@ -132,7 +135,9 @@ def test_forward_divergence_is_a_real_root_and_matches_static_divergence(frwd):
 def test_structural_damping_stabilises(bkwd):
     model, gaf, result = bkwd
     damped = pk_sweep(model.modal_stiffness, gaf, SPEEDS, RHO, damping_g=0.03)
-    v0, v1 = result.first("flutter").speed_m_s, damped.first("flutter").speed_m_s
+    undamped_flutter, damped_flutter = result.first("flutter"), damped.first("flutter")
+    assert undamped_flutter is not None and damped_flutter is not None, "no flutter crossing"
+    v0, v1 = undamped_flutter.speed_m_s, damped_flutter.speed_m_s
     assert v1 > v0
     # in (almost) no air the damping of each mode is g (equivalent viscous 2 zeta = g at omega_i)
     tiny = pk_sweep(model.modal_stiffness, gaf, [300.0], 1e-9, damping_g=[0.01, 0.02, 0.03, 0.04])

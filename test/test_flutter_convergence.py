@@ -154,8 +154,12 @@ def test_predictive_recovers_when_the_law_it_fitted_is_wrong():
     law = lambda nc, ns: 200.0 - 9.0 / nc - 60.0 / ns - 3.0 * ns / nc**2  # noqa: E731
     evaluate, calls = _synthetic(law=law)
     levels = []
-    converged, reason, final = _predictive(lambda *a: levels.append(evaluate(*a)) or levels[-1], (10, 10), 0.005,
-                                           20, 2500)
+
+    def evaluate_and_keep(*args):
+        levels.append(evaluate(*args))
+        return levels[-1]
+
+    converged, reason, final = _predictive(evaluate_and_keep, (10, 10), 0.005, 20, 2500)
     failed = [lv for lv in levels if lv.refined == "both" and lv.relative_change >= 0.005]
     assert failed and levels.index(failed[0]) < len(levels) - 1  # the first pair failed, more meshes followed
     assert converged and final.refined == "both" and final.relative_change < 0.005
@@ -223,18 +227,24 @@ def test_uniform_mesh_convergence_stops_at_the_first_level_below_the_tolerance(s
     rows = [[f"{lv.boxes[0]}x{lv.boxes[1]}", lv.kind, lv.speed_m_s,
              "" if lv.relative_change is None else f"{100 * lv.relative_change:.2f} %"] for lv in conv.levels]
     print_table("swept30_bkwd mesh convergence, uniform (3 modes)", ["boxes", "crossing", "V m/s", "change"], rows)
-    assert conv.converged and conv.final is conv.levels[-1] and conv.final.relative_change < tol
-    assert all(lv.relative_change >= tol for lv in conv.levels[1:-1])
+    final = conv.final
+    assert conv.converged and final is conv.levels[-1]
+    assert final.relative_change is not None and final.relative_change < tol
+    assert all(lv.relative_change is not None and lv.relative_change >= tol for lv in conv.levels[1:-1])
     assert [lv.boxes for lv in conv.levels] == box_sequence((3, 3))[:len(conv.levels)]
-    assert conv.final.kind == "flutter" and conv.final.mode == 2
+    assert final.kind == "flutter" and final.mode == 2
     # the reported level is an ordinary analysis on that mesh
     k_list = conv.analysis.gaf.k
-    direct = flutter_analysis(config, SPEEDS, boxes=conv.final.boxes, structural_model=model, k_list=k_list,
+    direct = flutter_analysis(config, SPEEDS, boxes=final.boxes, structural_model=model, k_list=k_list,
                               use_cache=False)
-    assert direct.result.first("flutter").speed_m_s == pytest.approx(conv.final.speed_m_s, abs=1e-9)
+    crossing = direct.result.first("flutter")
+    assert crossing is not None and final.speed_m_s is not None, "no flutter crossing on the final mesh"
+    assert crossing.speed_m_s == pytest.approx(final.speed_m_s, abs=1e-9)
     # first-order Richardson estimate lies beyond the last level, on the side the sequence moves to
-    sign = np.sign(conv.levels[-1].speed_m_s - conv.levels[-2].speed_m_s)
-    assert sign * (conv.extrapolated_m_s - conv.final.speed_m_s) >= 0
+    previous = conv.levels[-2]
+    assert previous.speed_m_s is not None and conv.extrapolated_m_s is not None
+    sign = np.sign(final.speed_m_s - previous.speed_m_s)
+    assert sign * (conv.extrapolated_m_s - final.speed_m_s) >= 0
     again = mesh_convergence(config, SPEEDS, tolerance=tol, base_boxes=(3, 3), structural_model=model,
                              strategy="uniform")
     assert all(lv.qhh_from_cache for lv in again.levels)
@@ -256,23 +266,29 @@ def test_refining_mesh_convergence_on_a_real_plate(swept30, tmp_path, monkeypatc
     assert conv.strategy == strategy and conv.converged
     by_boxes = {lv.boxes: lv for lv in conv.levels}
     for lv in conv.levels[1:]:  # every change is relative to the mesh it refines, in the direction it names
+        assert lv.parent is not None and lv.speed_m_s is not None, lv
         parent = by_boxes[lv.parent]
+        assert parent.speed_m_s is not None, parent
         assert lv.relative_change == pytest.approx(abs(lv.speed_m_s - parent.speed_m_s) / lv.speed_m_s)
         grow = (lv.boxes[0] > parent.boxes[0], lv.boxes[1] > parent.boxes[1])
         assert grow == {"chordwise": (True, False), "spanwise": (False, True), "both": (True, True)}[lv.refined]
     final = conv.final
+    assert final.relative_change is not None and final.parent is not None, final
     assert final.refined == "both" and final.relative_change < tol
     parent = by_boxes[final.parent]
     assert final.boxes == (_refine(parent.boxes[0]), _refine(parent.boxes[1]))
     if strategy == "directional":
         steps = [lv for lv in conv.levels if lv.parent == parent.boxes and lv.refined != "both"]
-        assert sum(lv.relative_change for lv in steps) < tol
+        changes = [lv.relative_change for lv in steps if lv.relative_change is not None]
+        assert len(changes) == len(steps) and sum(changes) < tol
     else:  # the base mesh, its two refinements, then what the fitted law chose
         assert [lv.refined for lv in conv.levels[:3]] == ["base", "chordwise", "spanwise"]
     # the reported level is an ordinary analysis on that mesh
     direct = flutter_analysis(config, SPEEDS, boxes=final.boxes, structural_model=model, k_list=conv.analysis.gaf.k,
                               use_cache=False)
-    assert direct.result.first("flutter").speed_m_s == pytest.approx(final.speed_m_s, abs=1e-9)
+    crossing = direct.result.first("flutter")
+    assert crossing is not None, "no flutter crossing on the final mesh"
+    assert crossing.speed_m_s == pytest.approx(final.speed_m_s, abs=1e-9)
     again = mesh_convergence(config, SPEEDS, tolerance=tol, base_boxes=base, structural_model=model,
                              strategy=strategy)
     assert all(lv.qhh_from_cache for lv in again.levels)

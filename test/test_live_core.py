@@ -25,7 +25,11 @@ def test_drop_oldest_queue_never_blocks_and_keeps_the_newest():
     assert q.dropped == 7
     assert q.drain() == []
     # producers on several threads: bounded, nothing blocks
-    threads = [threading.Thread(target=lambda: [q.put(j) for j in range(10000)]) for _ in range(4)]
+    def produce() -> None:
+        for j in range(10000):
+            q.put(j)
+
+    threads = [threading.Thread(target=produce) for _ in range(4)]
     for t in threads:
         t.start()
     for t in threads:
@@ -197,8 +201,10 @@ def _message_fields(msgtype: str, path: list[str]) -> bool:
     from vscl_rig.analysis.bagio import typestore
 
     store = typestore()
-    current = msgtype
+    current: str | None = msgtype  # None past a field of a primitive type
     for name in path:
+        if current is None:  # a primitive has no fields
+            return False
         fields = dict((f[0], f[1]) for f in store.fielddefs[current][1])
         if name not in fields:
             return False

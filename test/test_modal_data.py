@@ -236,6 +236,7 @@ def test_a_model_file_on_given_modes_matches_the_plates_own(model, given_model):
     assert given.n_actuators == 0 and given.n_sensors == 0 and given.schedule is None
     assert given.open_loop_only == MODAL_DATA_OPEN_LOOP
     again = load_plant_model(path)
+    assert again.build is not None, "the model file read back has no build record"
     record = again.build.modal_data
     assert record is not None and record["source"] == "the plate's own modes on half its nodes"
     assert record["modes"] == model.n_modes and len(record["sha256"]) == 64

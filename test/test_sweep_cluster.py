@@ -191,4 +191,6 @@ def test_local_cluster_max_points_resume_and_shared_aic_cache(tmp_path):
 
     cfg = load_plate_config(out / rows[2]["config_path"])
     fresh = flutter_analysis(cfg, np.arange(100.0, 300.0 + 5, 10.0), use_cache=False)
-    assert fresh.result.first("flutter").speed_m_s == rows[2]["flutter_speed_m_s"]
+    crossing = fresh.result.first("flutter")
+    assert crossing is not None, "no flutter crossing without the cache"
+    assert crossing.speed_m_s == rows[2]["flutter_speed_m_s"]

@@ -186,7 +186,8 @@ def test_report_best_pareto_sensitivity():
                                               (True, 1.5, 3.0, 3.0), (False, 9.0, 9.0, 4.0)])]
     rows.append({"index": 9, "status": "failed", "feasible": None, "a": None, "b": None, "x": 5.0})
     objs = [{"name": "a", "goal": "max"}, {"name": "b", "goal": "max"}]
-    assert best_point(rows, objs)["index"] == 2  # the infeasible 9.0 is not chosen
+    best = best_point(rows, objs)
+    assert best is not None and best["index"] == 2  # the infeasible 9.0 is not chosen
     assert [r["index"] for r in pareto_front(rows, objs)] == [0, 1, 2]  # (1.5, 3) is dominated by (2, 4)
     objs[1]["goal"] = "min"
     assert [r["index"] for r in pareto_front(rows, objs)] == [2]

@@ -57,15 +57,15 @@ def tapered_cantilever_ritz(L, b, h0, h1, E, rho, n_modes=3, n_basis=14):
     xi = 0.5 * (xg + 1.0)
     wq = 0.5 * wg * L
     h = h0 + (h1 - h0) * xi
-    phi, d2 = [], []
+    phi_rows, d2_rows = [], []
     for k in range(n_basis):
         c = np.zeros(k + 1)
         c[k] = 1.0
         p = leg.Legendre(c, domain=[0, 1])
         w = np.polynomial.Polynomial([0, 0, 1]) * p.convert(kind=np.polynomial.Polynomial)
-        phi.append(w(xi))
-        d2.append(w.deriv(2)(xi) / L**2)
-    phi, d2 = np.array(phi), np.array(d2)
+        phi_rows.append(w(xi))
+        d2_rows.append(w.deriv(2)(xi) / L**2)
+    phi, d2 = np.array(phi_rows), np.array(d2_rows)
     K = (d2 * (E * b * h**3 / 12.0) * wq) @ d2.T
     M = (phi * (rho * b * h) * wq) @ phi.T
     lam = eigh(K, M, eigvals_only=True)[:n_modes]
@@ -160,7 +160,8 @@ def test_airfoil_section_plate_mass_and_first_moments(where):
     of the 4-digit thickness form, converging with the mesh (the sqrt(xi) nose limits the rate)."""
     law = dict(kind="naca4", thickness_to_chord=0.06)
     exact = _trapezoid_integrals(0.06, naca4_form_moments())
-    rows, errs = [], []
+    rows: list[list] = []  # nx, mass, S_x, S_y, max rel err; the last row "exact"
+    errs = []
     for n in (4, 8, 16, 32):
         kw = {"law": law} if where == "laminate" else {"ply_law": law}
         cfg = plate_config_from_dict(_plate(TRAPEZOID, (n, 4), **kw))
@@ -205,6 +206,7 @@ def test_tabulated_laws_linear_and_cubic():
     pts = planform_points(mesh, cfg.span_m, rng.random(50), rng.random(50), np.zeros(50, dtype=int))
     h = law_thickness_m(cfg.laminate.thickness_law, pts, 0.004)
     np.testing.assert_allclose(h, 0.004 * field(pts.s, pts.eta), rtol=1e-10)  # cubic splines hold cubics
+    assert cfg.laminate.thickness_law is not None
     lin = cfg.laminate.thickness_law.model_copy(update={"interpolation": "linear"})
     h_lin = law_thickness_m(lin, pts, 0.004)
     assert np.abs(h_lin / h - 1).max() > 1e-3  # and bilinear does not (it is only exact at the nodes)
@@ -299,7 +301,8 @@ def test_variable_stiffness_ply_needs_x_reference(tmp_path):
 def test_thickness_law_survives_the_model_file_config_round_trip():
     cfg = load_plate_config(PLATES / "agard445_weakened.yaml")
     again = plate_config_from_dict(yaml.safe_load(config_yaml(cfg)))
-    assert again == cfg and again.laminate.thickness_law.kind == "naca65a"
+    assert again == cfg and again.laminate.thickness_law is not None
+    assert again.laminate.thickness_law.kind == "naca65a"
 
 
 def test_modes_plot_writes_the_thickness_field(tmp_path):

@@ -37,7 +37,7 @@ def test_uncontrolled_does_not_decay_and_frwd2_is_largest(results):
         assert free.tip_amplitude_last_0p1s_m > 0.3 * first
         np.testing.assert_allclose(np.real(free.open_loop_poles), 0.0, atol=1e-6)
     peaks = {n: r[1].tip_peak_m for n, r in results.items()}
-    assert max(peaks, key=peaks.get) == "frwd2"  # its mode 2 (about 48 Hz) is near the 50 Hz load
+    assert max(peaks, key=peaks.__getitem__) == "frwd2"  # its mode 2 (about 48 Hz) is near the 50 Hz load
 
 
 def test_controlled_poles_placed_and_response_decays(results):

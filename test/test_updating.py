@@ -13,12 +13,12 @@ import pytest
 from conftest import PLATES, REPO
 
 from vscl_rig.errors import ConfigError
-from vscl_rig.model.config import load_plate_config, plate_config_from_dict
+from vscl_rig.model.config import OrthotropicMaterial, load_plate_config, plate_config_from_dict
 from vscl_rig.model.structure.assembly import build_structural_model, plate_mass_kg
 from vscl_rig.model.structure.updating import fit_frequencies
 
 
-def _plate(name: str = "updating_test", **material):
+def _plate(name: str = "updating_test", /, **material: float):
     """A plate beyond the shipped ones: swept30_bkwd's laminate on a tapered, coarsely meshed planform."""
     data = load_plate_config(PLATES / "swept30_bkwd.yaml").model_dump(mode="json")
     data["name"] = name
@@ -49,7 +49,9 @@ def test_a_fit_finds_the_constants_that_made_the_frequencies(nominal):
         assert abs(fit.parameters[name][1] / value - 1) < (3e-3 if name == "E2_Pa" else 5e-4), (name, fit.parameters)
     # the modes stay those of the starting plate (MAC against its shapes; the constants changed them a little)
     assert np.abs(fit.fitted_error).max() < 1e-5 and np.all(fit.mac > 0.99)
-    assert fit.config.materials["cfrp"].G13_Pa == nominal.materials["cfrp"].G13_Pa  # not tied
+    fitted, start_material = fit.config.materials["cfrp"], nominal.materials["cfrp"]
+    assert isinstance(fitted, OrthotropicMaterial) and isinstance(start_material, OrthotropicMaterial)
+    assert fitted.G13_Pa == start_material.G13_Pa  # not tied
 
 
 def test_the_measured_mass_sets_the_density_before_the_fit(nominal):

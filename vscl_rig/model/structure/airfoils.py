@@ -18,6 +18,7 @@ section of chord c and thickness-to-chord ratio tc has the thickness ``tc * c * 
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 # NACA 65A004 half-thickness y_t / c at x / c: [Yates 1987] (AGARD R-765) section-coordinate table.
 NACA65A004_X = np.array([0.0, 0.005, 0.0075, 0.0125, 0.025, 0.050, 0.075, 0.10, 0.15, 0.20, 0.25, 0.30, 0.35,
@@ -32,12 +33,12 @@ _NACA4 = (0.2969, -0.1260, -0.3516, 0.2843)
 _NACA4_XI4 = {False: -0.1015, True: -0.1036}
 
 
-def naca4_form(xi: np.ndarray, closed_trailing_edge: bool = False) -> np.ndarray:
+def naca4_form(xi: ArrayLike, closed_trailing_edge: bool = False) -> np.ndarray:
     """NACA 4-digit full thickness / (tc c) at chord fractions ``xi`` in [0, 1] [Abbott & von Doenhoff]."""
-    xi = np.clip(np.asarray(xi, dtype=float), 0.0, 1.0)
+    x = np.clip(np.asarray(xi, dtype=float), 0.0, 1.0)  # xi as an array, in [0, 1]
     a0, a1, a2, a3 = _NACA4
     a4 = _NACA4_XI4[bool(closed_trailing_edge)]
-    return 10.0 * (a0 * np.sqrt(xi) + a1 * xi + a2 * xi**2 + a3 * xi**3 + a4 * xi**4)
+    return 10.0 * (a0 * np.sqrt(x) + a1 * x + a2 * x**2 + a3 * x**3 + a4 * x**4)
 
 
 def naca4_form_moments(closed_trailing_edge: bool = False) -> tuple[float, float, float]:
@@ -61,10 +62,10 @@ def _naca65a_interpolant():
 _NACA65A = None
 
 
-def naca65a_form(xi: np.ndarray) -> np.ndarray:
+def naca65a_form(xi: ArrayLike) -> np.ndarray:
     """NACA 65A-series full thickness / (tc c) at chord fractions ``xi``, from the 65A004 table."""
     global _NACA65A
     if _NACA65A is None:
         _NACA65A = _naca65a_interpolant()
-    xi = np.clip(np.asarray(xi, dtype=float), 0.0, 1.0)
-    return _NACA65A(np.sqrt(xi))
+    x = np.clip(np.asarray(xi, dtype=float), 0.0, 1.0)  # xi as an array, in [0, 1]
+    return _NACA65A(np.sqrt(x))

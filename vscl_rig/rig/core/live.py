@@ -171,15 +171,16 @@ class Access:
     allow_control: bool
     token: str = ""
 
-    def check(self, presented: str | None) -> None:
-        """Raise :class:`AccessDenied` unless a command with this token may pass."""
+    def check(self, presented: object) -> None:
+        """Raise :class:`AccessDenied` unless a command with this token may pass (``presented``: what
+        the client sent, of any type: only the configured token string passes)."""
         if not self.allow_control:
             raise AccessDenied("read-only: controls are disabled on this server")
         if self.token and not (isinstance(presented, str)
                                and hmac.compare_digest(presented.encode(), self.token.encode())):
             raise AccessDenied("read-only: this server needs the control token printed at its start-up")
 
-    def may_control(self, presented: str | None) -> bool:
+    def may_control(self, presented: object) -> bool:
         try:
             self.check(presented)
         except AccessDenied:
