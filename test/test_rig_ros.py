@@ -12,6 +12,7 @@ import math
 import signal
 import subprocess
 import sys
+from typing import Any
 
 import numpy as np
 import pytest
@@ -419,10 +420,6 @@ def test_topic_table_and_parameters_are_documented():
 def test_up_records_a_bag_with_every_lockstep_step(rig_model, domain, tmp_path):
     """``vscl-rig up --record``: the recorder starts first, the plant waits for it, nothing is lost."""
     from rosbags.highlevel import AnyReader
-    from rosbags.typesys.stores.ros2_jazzy import geometry_msgs__msg__PointStamped as PointStamped
-    from rosbags.typesys.stores.ros2_jazzy import geometry_msgs__msg__Vector3Stamped as Vector3Stamped
-    from rosbags.typesys.stores.ros2_jazzy import rosgraph_msgs__msg__Clock as Clock
-    from rosbags.typesys.stores.ros2_jazzy import sensor_msgs__msg__JointState as JointState
 
     from vscl_rig.rig.launcher import recorder_command
 
@@ -443,8 +440,7 @@ def test_up_records_a_bag_with_every_lockstep_step(rig_model, domain, tmp_path):
     with AnyReader([bag]) as reader:
         counts = {c.topic: c.msgcount for c in reader.connections}
         for c, _, raw in reader.messages([c for c in reader.connections if c.topic in data_topics]):
-            msg = reader.deserialize(raw, c.msgtype)
-            assert isinstance(msg, (JointState, PointStamped, Vector3Stamped)), (c.topic, type(msg))
+            msg: Any = reader.deserialize(raw, c.msgtype)  # of the classes AnyReader made from the bag's types
             stamps.setdefault(c.topic, set()).add(msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec)
     print(counts)
     dt_ns = int(round(1e9 / 1000.0))
@@ -462,9 +458,8 @@ def test_up_records_a_bag_with_every_lockstep_step(rig_model, domain, tmp_path):
     # bag has every /clock message from the first one (stamp 0)
     assert result["topics"]["/clock"]["recorded"] == result["topics"]["/clock"]["published"] > 0
     with AnyReader([bag]) as reader:
-        first_clock = next(reader.deserialize(raw, c.msgtype) for c, _, raw in
-                           reader.messages([c for c in reader.connections if c.topic == "/clock"]))
-    assert isinstance(first_clock, Clock), type(first_clock)
+        first_clock: Any = next(reader.deserialize(raw, c.msgtype) for c, _, raw in
+                                reader.messages([c for c in reader.connections if c.topic == "/clock"]))
     assert (first_clock.clock.sec, first_clock.clock.nanosec) == (0, 0)
 
 
