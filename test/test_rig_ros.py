@@ -12,6 +12,7 @@ import math
 import signal
 import subprocess
 import sys
+from typing import Any
 
 import numpy as np
 import pytest
@@ -435,11 +436,11 @@ def test_up_records_a_bag_with_every_lockstep_step(rig_model, domain, tmp_path):
     assert result["bag"] == str(bag.resolve())
     data_topics = ["/plant/state", "/plant/tip_displacement", "/sensor/voltage", "/controller/actuator_voltage",
                    "/tunnel/airspeed"]
-    stamps = {}
+    stamps: dict[str, set[int]] = {}
     with AnyReader([bag]) as reader:
         counts = {c.topic: c.msgcount for c in reader.connections}
         for c, _, raw in reader.messages([c for c in reader.connections if c.topic in data_topics]):
-            msg = reader.deserialize(raw, c.msgtype)
+            msg: Any = reader.deserialize(raw, c.msgtype)  # of the classes AnyReader made from the bag's types
             stamps.setdefault(c.topic, set()).add(msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec)
     print(counts)
     dt_ns = int(round(1e9 / 1000.0))
@@ -450,15 +451,15 @@ def test_up_records_a_bag_with_every_lockstep_step(rig_model, domain, tmp_path):
         # contiguous from step 0; at the end, the answers to the last two states may still be in flight
         # when the graph stops (lockstep overlaps two steps: the plant needs the answer to t_(k-1) only)
         assert got == list(range(0, n_steps * dt_ns + 1, dt_ns))[: len(got)] and len(got) >= n_steps - 1, topic
-    stamps = sorted(stamps["/plant/state"])
-    assert stamps[-1] // dt_ns >= result["steps"] - 1
+    state_stamps = sorted(stamps["/plant/state"])
+    assert state_stamps[-1] // dt_ns >= result["steps"] - 1
     assert counts.get("/rig/config") == 1
     # /clock: the plant's start gate waits for the recorder there too (clock_min_subscribers), so the
     # bag has every /clock message from the first one (stamp 0)
     assert result["topics"]["/clock"]["recorded"] == result["topics"]["/clock"]["published"] > 0
     with AnyReader([bag]) as reader:
-        first_clock = next(reader.deserialize(raw, c.msgtype) for c, _, raw in
-                           reader.messages([c for c in reader.connections if c.topic == "/clock"]))
+        first_clock: Any = next(reader.deserialize(raw, c.msgtype) for c, _, raw in
+                                reader.messages([c for c in reader.connections if c.topic == "/clock"]))
     assert (first_clock.clock.sec, first_clock.clock.nanosec) == (0, 0)
 
 
