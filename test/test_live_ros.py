@@ -129,6 +129,13 @@ def test_foxglove_client_publish_is_guarded(domain, tmp_path):
     probe = None
     try:
         probe = Probe(domain, ["/tunnel/airspeed_setpoint", "/controller/enable"])
+        # the bridge publishes each accepted command once (volatile): the probe must have discovered its
+        # command publishers first (a loaded machine's discovery takes seconds; the full suite once lost
+        # both messages here)
+        assert probe.wait_for(lambda: all(probe.node.count_publishers(t) > 0 for t in
+                                          ("/tunnel/airspeed_setpoint", "/controller/enable")), 60,
+                              {"bridge": bridge}), "the bridge's command publishers were not discovered"
+        probe.spin(1.0)
 
         async def session():
             ro = await FoxgloveClient.connect(f"ws://127.0.0.1:{ro_port}", timeout_s=60)
