@@ -182,6 +182,10 @@
       $("chart-voltage").className = "strip none";
     }
     for (const b of document.querySelectorAll("#controls button, #controls input")) b.disabled = !msg.controls;
+    if (m.open_loop_only) {  // no controller schedule: "controller on" could only be refused
+      $("ctrl-on").disabled = true;
+      $("ctrl-on").title = "open loop only: " + m.open_loop_only;
+    }
     if (!msg.controls) ack(msg.control_reason || "read-only", true);
     vg.update(); vf.update();
   }
