@@ -256,12 +256,23 @@ def test_build_cli_on_given_modes(tmp_path, cranked, model):
     plate.write_text(yaml.safe_dump(cranked.model_dump(mode="json"), sort_keys=False))
     modes = _json_file(tmp_path, model, _subset(model))
     cmd = [sys.executable, "-m", "vscl_rig.cli", "build", str(plate), "--modal-data", str(modes), "--boxes", "6x6",
-           "--speeds", "20:300:10", "-o", str(tmp_path / "given.npz"), "--json", "--quiet"]
+           "--speeds", "20:300:10", "-o", str(tmp_path / "given.npz"), "--json", "--quiet", "--mach", "0.3",
+           "--density", "0.6"]
     proc = subprocess.run(cmd, capture_output=True, text=True, cwd=REPO, timeout=600)
     assert proc.returncode == 0, proc.stderr
     result = json.loads(proc.stdout)
     assert result["modal_data"]["file"] == str(modes) and result["modal_data"]["modes"] == model.n_modes
     assert "given from outside" in result["open_loop_only"] and result["schedule_airspeeds_m_s"] is None
+    # the flow of the model is the one asked: its p-k flutter speed is flutter's at that Mach number and density
+    given = load_modal_data(modes, cranked)
+    pk = flutter_analysis(cranked, np.arange(20.0, 301.0, 10.0), mach=0.3, rho=0.6, boxes=(6, 6),
+                          structural_model=given).result.first("flutter")
+    assert result["mach"] == 0.3 and result["air_density_kg_m3"] == 0.6
+    assert pk is not None and result["flutter_speed_m_s"] == pytest.approx(pk.speed_m_s, rel=1e-9)
+    for flag, value, message in (("--mach", "1.2", "--mach 1.2: must be in [0, 1)"),
+                                 ("--density", "-1", "--density -1.0: must be > 0")):
+        refused = subprocess.run([*cmd, flag, value], capture_output=True, text=True, cwd=REPO, timeout=600)
+        assert refused.returncode == 2 and message in refused.stderr and "Traceback" not in refused.stderr
     far = _json_file(tmp_path, model, _subset(model), nodes_xy_m=(model.nodes_xy[_subset(model)] + 5.0).tolist())
     bad = subprocess.run([*cmd[:6], str(far), *cmd[7:]], capture_output=True, text=True, cwd=REPO, timeout=600)
     assert bad.returncode == 2 and "outside" in bad.stderr and "Traceback" not in bad.stderr, bad.stderr

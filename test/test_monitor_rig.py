@@ -252,8 +252,9 @@ def test_frwd1_divergence_is_recognised(models, ros_env, tmp_path_factory):
 
 
 def test_tip_exciter_lets_the_monitor_protect_a_wing_on_given_modes(ros_env, tmp_path):
-    """The AGARD 445.6 weakened wing flown on the report's FE modes (the config's flow: air at sea level,
-    Mach 0; p-k flutter 173.2 m/s), a model with no actuator: the rig's tip exciter (30 N pulses at the tip
+    """The AGARD 445.6 weakened wing flown on the report's FE modes (the config's flow: the report's first
+    test point, Mach 0.499 at 0.42776 kg/m^3, measured flutter 172.46 m/s; p-k 173.2 m/s on the config's
+    boxes), a model with no actuator: the rig's tip exciter (30 N pulses at the tip
     mid-point, free decays in between) is what the monitor identifies from. Measured: held at 171.6 m/s
     (0.991 x), max tip 5.1 mm (the pulses' own response), no trip. Without the exciter, the same ramp with
     the rig's disturbance alone (1 N rms white tip force) tripped at 175.3 m/s (1.012 x) with no hold; with

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 from pathlib import Path
 
 from vscl_rig.cli.common import (
@@ -38,6 +39,11 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--voltage-limit", type=float, default=VOLTAGE_LIMIT_V,
                    help=f"actuator saturation [V] (default {VOLTAGE_LIMIT_V:g})")
     p.add_argument("--no-cache", action="store_true", help="recompute the AICs even if cached")
+    p.add_argument("--mach", type=float, default=None,
+                   help="Mach number of the model's flow (default: the config's aero.mach)")
+    p.add_argument("--density", type=float, default=None, metavar="KG_M3",
+                   help="air density of the model's flow [kg/m^3] (default: the config's aero.air_density_kg_m3; "
+                        "e.g. a test point of a tunnel with another medium)")
     p.add_argument("--modal-data", default=None, metavar="FILE.json",
                    help="modes given from outside (another code's FE modes, a vibration test; format in docs/spec.md "
                         "section 3) in place of the plate's, on its planform: an open-loop model (the modes carry "
@@ -86,6 +92,7 @@ def run(args: argparse.Namespace) -> int:
         "boxes": list(report.flutter.gaf.boxes),
         "kernel": report.flutter.gaf.kernel,
         "mesh_convergence": report.mesh_convergence,
+        "mach": plant.mach, "air_density_kg_m3": plant.air_density_kg_m3,
         "modal_data": None if given is None else {"file": str(args.modal_data), **given.provenance()},
     }
     if args.json:
@@ -107,6 +114,11 @@ def _build_options(args: argparse.Namespace):
     if boxes is not None:
         options.boxes = boxes
     options.kernel = args.kernel
+    options.mach, options.air_density_kg_m3 = args.mach, args.density
+    if args.mach is not None and not (math.isfinite(args.mach) and 0.0 <= args.mach < 1.0):
+        raise InputError(f"--mach {args.mach!r}: must be in [0, 1) (subsonic doublet lattice)")
+    if args.density is not None and not (math.isfinite(args.density) and args.density > 0):
+        raise InputError(f"--density {args.density!r}: must be > 0 kg/m^3")
     return options
 
 

@@ -98,12 +98,20 @@ class BuildOptions:
     boxes_auto: bool | None = None  # None: the config's aero.boxes_auto
     kernel: str | None = None  # influence-matrix evaluator; None: the config's aero.kernel
     use_cache: bool = True
+    # the flow of the model (a test point of a tunnel with another medium or pressure); None: the config's
+    mach: float | None = None
+    air_density_kg_m3: float | None = None
 
     def check(self) -> None:
         try:
             check_speeds(self.speeds_m_s, min_count=3, increasing=True)
         except InputError as exc:
             raise InputError(f"speeds_m_s: {exc}") from exc
+        if self.mach is not None and not (np.isfinite(self.mach) and 0.0 <= self.mach < 1.0):
+            raise InputError(f"mach must be in [0, 1) (subsonic doublet lattice), got {self.mach!r}")
+        if self.air_density_kg_m3 is not None and not (np.isfinite(self.air_density_kg_m3)
+                                                       and self.air_density_kg_m3 > 0):
+            raise InputError(f"air_density_kg_m3 must be > 0, got {self.air_density_kg_m3!r}")
         for name in ("sigma", "observer_factor", "schedule_step_m_s", "voltage_limit_v"):
             value = getattr(self, name)
             if not np.isfinite(value) or value <= 0:
@@ -351,10 +359,12 @@ def _flutter_analysis(config: PlateConfig, options: BuildOptions, say: Callable[
     if auto:
         convergence = mesh_convergence(config, options.speeds_m_s, base_boxes=options.boxes, progress=say,
                                        use_cache=options.use_cache, kernel=options.kernel,
-                                       structural_model=modal_data)
+                                       structural_model=modal_data, mach=options.mach,
+                                       rho=options.air_density_kg_m3)
         return convergence.analysis, convergence.as_dict()
     return flutter_analysis(config, options.speeds_m_s, boxes=options.boxes, use_cache=options.use_cache,
-                            kernel=options.kernel, structural_model=modal_data), None
+                            kernel=options.kernel, structural_model=modal_data, mach=options.mach,
+                            rho=options.air_density_kg_m3), None
 
 
 def _open_loop_plant(config: PlateConfig, modal: ModalModel, fa: FlutterAnalysis, rfa: RfaFit, speeds: np.ndarray,
