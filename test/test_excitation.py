@@ -67,3 +67,14 @@ def test_white_matches_one_draw_per_sample_and_both_clip():
 def test_bad_settings_name_the_parameter(kwargs, match):
     with pytest.raises(ConfigError, match=match):
         Excitation(1, PERIOD_NS, **kwargs)
+
+
+def test_switching_pulses_on_checks_the_width_and_period_it_was_made_with():
+    """Pulses off at the start accept any width; switching them on at run time (the controller's and the
+    plant's set-parameters check) refuses one that does not fit, naming the parameter by its prefix."""
+    exc = Excitation(1, PERIOD_NS, pulse_width_s=1e-4, prefix="tip_excitation_", unit="n")
+    exc.check_pulses_on(0.0)  # staying off: nothing to check
+    with pytest.raises(ConfigError, match=r"tip_excitation_pulse_width_s=0\.0001: must be at least one sample"):
+        exc.check_pulses_on(10.0)
+    on = Excitation(1, PERIOD_NS, pulse_v=5.0)
+    on.check_pulses_on(50.0)  # already on: checked at the start

@@ -28,7 +28,7 @@ from vscl_rig.rig import topics
 from vscl_rig.rig.core import scheduling
 from vscl_rig.rig.core.controller_law import SampleBacklog, Watchdog
 from vscl_rig.rig.core.engagement import Engagement
-from vscl_rig.rig.core.excitation import Excitation, check_pulses
+from vscl_rig.rig.core.excitation import Excitation
 from vscl_rig.rig.core.params import CONTROLLER_PARAMS
 from vscl_rig.rig.core.plant_sim import StampedInputs
 from vscl_rig.rig.core.startup import AnswerGate
@@ -98,11 +98,8 @@ class ControllerNode(RigNode):
                                    "start; waiting for the rig")
 
     def check_parameter_change(self, typed) -> None:
-        # pulses switched on at run time: their width and period (fixed at the start) must fit the
-        # sample interval, as the constructor checks when they start on
-        if typed.get("excitation_pulse_v", 0.0) > 0 and self.excitation.pulse_v == 0:
-            check_pulses(self.params["excitation_pulse_width_s"], self.params["excitation_pulse_period_s"],
-                         self.excitation.dt_s)
+        if "excitation_pulse_v" in typed:
+            self.excitation.check_pulses_on(typed["excitation_pulse_v"])
 
     def on_parameter_change(self, name, value) -> None:
         if name == "voltage_limit_v":

@@ -36,7 +36,7 @@ from vscl_rig.model.aeroelastic.frozen_k import FrozenKPlant
 from vscl_rig.model.aeroelastic.plant import initial_state
 from vscl_rig.model.modelfile import file_sha256, load_plant_model
 from vscl_rig.rig import topics
-from vscl_rig.rig.core.excitation import Excitation, check_pulses
+from vscl_rig.rig.core.excitation import Excitation
 from vscl_rig.rig.core.faults import ActuatorFaults, load_scenario, parse_fault_message
 from vscl_rig.rig.core.lockstep import LockstepWait
 from vscl_rig.rig.core.params import PLANT_PARAMS
@@ -65,9 +65,10 @@ class PlantNode(RigNode):
                                   p["divergence_limit_m"], p["tip_force_noise_rms_n"], p["noise_seed"])
         self.sim.set_initial_state(initial_state(self.model, p["initial_disturbance_shape"],
                                                  p["initial_disturbance_m"]))
-        self.sim.tip_excitation = Excitation(1, self.sim.dt_ns, p["tip_excitation_rms_n"], p["tip_excitation_pulse_n"],
-                                             p["tip_excitation_pulse_width_s"], p["tip_excitation_pulse_period_s"],
-                                             p["tip_excitation_seed"], prefix="tip_excitation_", unit="n")
+        self.tip_exciter = Excitation(1, self.sim.dt_ns, p["tip_excitation_rms_n"], p["tip_excitation_pulse_n"],
+                                      p["tip_excitation_pulse_width_s"], p["tip_excitation_pulse_period_s"],
+                                      p["tip_excitation_seed"], prefix="tip_excitation_", unit="n")
+        self.sim.tip_excitation = self.tip_exciter
         self.command = HeldCommand(self.model.n_actuators, p["command_timeout_s"])
         self.command_stale = True
         self.stats = TimingStats()
@@ -162,19 +163,16 @@ class PlantNode(RigNode):
         return self.sim.time_ns * 1e-9
 
     def check_parameter_change(self, typed) -> None:
-        exciter = self.sim.tip_excitation
-        if typed.get("tip_excitation_pulse_n", 0.0) > 0 and exciter is not None and exciter.pulse_v == 0:
-            check_pulses(self.params["tip_excitation_pulse_width_s"], self.params["tip_excitation_pulse_period_s"],
-                         self.sim.dt_s, prefix="tip_excitation_")
+        if "tip_excitation_pulse_n" in typed:
+            self.tip_exciter.check_pulses_on(typed["tip_excitation_pulse_n"])
 
     def on_parameter_change(self, name, value) -> None:
-        exciter = self.sim.tip_excitation
         if name == "tip_force_noise_rms_n":
             self.sim.tip_force_noise_rms_n = value
-        elif name == "tip_excitation_pulse_n" and exciter is not None:
-            exciter.pulse_v = value
-        elif name == "tip_excitation_rms_n" and exciter is not None:
-            exciter.white_rms_v = value
+        elif name == "tip_excitation_pulse_n":
+            self.tip_exciter.pulse_v = value
+        elif name == "tip_excitation_rms_n":
+            self.tip_exciter.white_rms_v = value
         elif name == "command_timeout_s":
             self.command.timeout_s = value
 

@@ -72,6 +72,7 @@ class Excitation:
         self.dt_s = sample_period_ns * 1e-9
         if pulse_v > 0:
             check_pulses(pulse_width_s, pulse_period_s, self.dt_s, prefix)
+        self.pulse_width_s, self.pulse_period_s, self.prefix = pulse_width_s, pulse_period_s, prefix
         self.n_actuators = n_actuators
         self.period_ns = int(sample_period_ns)
         self.white_rms_v = float(white_rms_v)
@@ -84,6 +85,13 @@ class Excitation:
         self._pulse_rng = np.random.default_rng([self.seed, 1])
         self._pulses: list[list[tuple[int, float]]] = [[] for _ in range(n_actuators)]
         self._next_start = [int(self._gap()) for _ in range(n_actuators)]
+
+    def check_pulses_on(self, pulse_v: float) -> None:
+        """Before pulses of amplitude ``pulse_v`` are switched on at run time: raise :class:`ConfigError`
+        (as the constructor does when they start on) unless the width and period it was made with fit the
+        sample interval. Pulses already on were checked then."""
+        if pulse_v > 0 and self.pulse_v == 0:
+            check_pulses(self.pulse_width_s, self.pulse_period_s, self.dt_s, self.prefix)
 
     @property
     def active(self) -> bool:
