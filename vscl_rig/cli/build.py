@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import math
 from pathlib import Path
 
 from vscl_rig.cli.common import (
@@ -104,7 +103,7 @@ def run(args: argparse.Namespace) -> int:
 
 def _build_options(args: argparse.Namespace):
     """The :class:`~vscl_rig.model.build.BuildOptions` of the command line."""
-    from vscl_rig.model.build import BuildOptions
+    from vscl_rig.model.build import BuildOptions, check_flow
 
     options = BuildOptions(speeds_m_s=parse_range(args.speeds, "--speeds"), use_cache=not args.no_cache,
                            sigma=args.sigma, n_lags=args.lags, voltage_limit_v=args.voltage_limit)
@@ -114,11 +113,8 @@ def _build_options(args: argparse.Namespace):
     if boxes is not None:
         options.boxes = boxes
     options.kernel = args.kernel
+    check_flow(args.mach, args.density, ("--mach", "--density"))
     options.mach, options.air_density_kg_m3 = args.mach, args.density
-    if args.mach is not None and not (math.isfinite(args.mach) and 0.0 <= args.mach < 1.0):
-        raise InputError(f"--mach {args.mach!r}: must be in [0, 1) (subsonic doublet lattice)")
-    if args.density is not None and not (math.isfinite(args.density) and args.density > 0):
-        raise InputError(f"--density {args.density!r}: must be > 0 kg/m^3")
     return options
 
 

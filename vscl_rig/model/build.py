@@ -107,11 +107,7 @@ class BuildOptions:
             check_speeds(self.speeds_m_s, min_count=3, increasing=True)
         except InputError as exc:
             raise InputError(f"speeds_m_s: {exc}") from exc
-        if self.mach is not None and not (np.isfinite(self.mach) and 0.0 <= self.mach < 1.0):
-            raise InputError(f"mach must be in [0, 1) (subsonic doublet lattice), got {self.mach!r}")
-        if self.air_density_kg_m3 is not None and not (np.isfinite(self.air_density_kg_m3)
-                                                       and self.air_density_kg_m3 > 0):
-            raise InputError(f"air_density_kg_m3 must be > 0, got {self.air_density_kg_m3!r}")
+        check_flow(self.mach, self.air_density_kg_m3)
         for name in ("sigma", "observer_factor", "schedule_step_m_s", "voltage_limit_v"):
             value = getattr(self, name)
             if not np.isfinite(value) or value <= 0:
@@ -120,6 +116,16 @@ class BuildOptions:
             raise InputError(f"observer must be 'kalman_rfa' or 'luenberger_frozen_k', got {self.observer!r}")
         if self.n_lags < 1:
             raise InputError(f"n_lags must be >= 1, got {self.n_lags}")
+
+
+def check_flow(mach: float | None, density_kg_m3: float | None,
+               names: tuple[str, str] = ("mach", "air_density_kg_m3")) -> None:
+    """A model flow other than the config's (None: the config's), checked before any work: InputError naming
+    ``names`` (the option or field) and the value."""
+    if mach is not None and not (np.isfinite(mach) and 0.0 <= mach < 1.0):
+        raise InputError(f"{names[0]} {mach!r}: must be in [0, 1) (subsonic doublet lattice)")
+    if density_kg_m3 is not None and not (np.isfinite(density_kg_m3) and density_kg_m3 > 0):
+        raise InputError(f"{names[1]} {density_kg_m3!r}: must be > 0 kg/m^3")
 
 
 @dataclass(frozen=True)
